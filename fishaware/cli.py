@@ -1,0 +1,64 @@
+"""The ``fishaware`` command: a thin dispatcher that imports only the subcommand it runs.
+
+Each subcommand lives in its own package and exposes ``add_arguments(parser)`` and
+``run(args) -> int``. Importing them lazily keeps ``fishaware --help`` fast and keeps heavy
+dependencies (OpenCV, OSQP, rclpy) out of commands that do not need them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from collections.abc import Sequence
+
+# name -> (module, one-line help). Add a line here when a package gains a subcommand.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "sim": ("sim_tests.cli_sim", "run a simulated scenario and write metrics, report and plots"),
+}
+
+
+def _env_defaults() -> None:
+    # pymavlink reads these at import time; ardupilotmega over MAVLink 2 is what ArduSub speaks.
+    os.environ.setdefault("MAVLINK20", "1")
+    os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="fishaware",
+        description="Fish-aware ROV controller: perception, tracking, MPC, MAVLink, simulator.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_text) in COMMANDS.items():
+        sub.add_parser(name, help=help_text, add_help=False)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script; returns the process exit code."""
+    _env_defaults()
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help") or args[0] not in COMMANDS:
+        parser = _top_parser()
+        if args and args[0] not in ("-h", "--help"):
+            parser.print_usage(sys.stderr)
+            print(f"fishaware: unknown command {args[0]!r}", file=sys.stderr)
+            return 2
+        parser.print_help()
+        return 0
+    name = args[0]
+    module = importlib.import_module(COMMANDS[name][0])
+    parser = argparse.ArgumentParser(prog=f"fishaware {name}", description=COMMANDS[name][1])
+    module.add_arguments(parser)
+    ns = parser.parse_args(args[1:])
+    try:
+        return int(module.run(ns))
+    except KeyboardInterrupt:
+        print("fishaware: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

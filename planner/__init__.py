@@ -1,0 +1,1 @@
+"""Planner: the fish-aware MPC, its vehicle model, standoff constraints, missions and fallbacks."""

@@ -1,0 +1,1 @@
+"""The kinematic simulator, scenarios, metrics and the closed-loop tests."""
