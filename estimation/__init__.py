@@ -1,1 +1,1 @@
-"""Estimation: vehicle pose history, camera-to-world transforms, the 3D multi-fish Kalman tracker."""
+"""Estimation: vehicle pose history, camera-to-world transforms, the 3D fish Kalman tracker."""

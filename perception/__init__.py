@@ -1,1 +1,1 @@
-"""Perception: stereo calibration, detection, 2D tracking, stereo association, depth routes, triangulation."""
+"""Perception: stereo calibration, detection, 2D tracking, stereo matching, depth, triangulation."""

@@ -1,4 +1,4 @@
-"""Test-wide environment: loopback-only DDS, a ROS domain per run, MAVLink 2 with ArduPilot's dialect."""
+"""Test-wide environment: loopback-only DDS, one ROS domain per run, MAVLink 2, ardupilotmega."""
 
 import os
 
