@@ -35,7 +35,8 @@ def _arr(
     if arr.ndim != len(shape) or any(
         want is not None and got != want for got, want in zip(arr.shape, shape, strict=True)
     ):
-        pretty = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
+        dims = ["n" if s is None else str(s) for s in shape]
+        pretty = "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
         raise ValueError(f"{owner}.{name}: expected shape {pretty}, found {arr.shape}")
     if finite and not np.all(np.isfinite(arr)):
         raise ValueError(f"{owner}.{name}: expected finite values, found NaN or inf")
@@ -48,10 +49,10 @@ def _same_length(owner: str, n: int, **arrays: Any) -> None:
             raise ValueError(f"{owner}.{name}: expected {n} rows, found {len(arr)}")
 
 
-def _frame(owner: str, got: Frame, *allowed: Frame) -> None:
+def _frame(owner: str, got: Frame, *allowed: Frame, name: str = "frame") -> None:
     if got not in allowed:
-        names = ", ".join(f.value for f in allowed)
-        raise ValueError(f"{owner}.frame: expected {names}, found {got.value}")
+        names = " or ".join(f.value for f in allowed)
+        raise ValueError(f"{owner}.{name}: expected {names}, found {got.value}")
 
 
 def _set(obj: object, name: str, value: Any) -> None:
@@ -132,7 +133,7 @@ class Detections:
 
     def __post_init__(self) -> None:
         o = "Detections"
-        _frame(o, self.camera, Frame.CAM_LEFT_OPTICAL, Frame.CAM_RIGHT_OPTICAL)
+        _frame(o, self.camera, Frame.CAM_LEFT_OPTICAL, Frame.CAM_RIGHT_OPTICAL, name="camera")
         _set(self, "xyxy_px", _arr(o, "xyxy_px", self.xyxy_px, (None, 4), finite=True))
         n = len(self.xyxy_px)
         _set(self, "confidence", _arr(o, "confidence", self.confidence, (n,)))
