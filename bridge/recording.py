@@ -1,0 +1,145 @@
+"""Recording of a run's inputs and decisions to MCAP with ROS 2 (CDR) message encodings.
+
+The file opens in Foxglove Studio and ``ros2 bag`` (storage plugin mcap) without a ROS
+install on the recording side: schemas come from the ``.msg`` files the ROS 2 message wheels
+ship, messages are the dicts ``bridge.ros.convert`` produces. Topics (REP-103 frames):
+
+| topic | type | what |
+|---|---|---|
+| /fishaware/odometry | nav_msgs/Odometry | vehicle state from telemetry |
+| /fishaware/observations | sensor_msgs/PointCloud2 | fins measured in one stereo frame |
+| /fishaware/fish | sensor_msgs/PointCloud2 | tracked fish (x y z vx vy vz id body_length sigma) |
+| /fishaware/fish_markers | visualization_msgs/MarkerArray | fish and standoff spheres |
+| /fishaware/cmd_vel | geometry_msgs/TwistStamped | command sent to the vehicle |
+| /fishaware/plan | nav_msgs/Path | the planner's predicted path |
+| /fishaware/status | diagnostic_msgs/DiagnosticArray | planner status, watchdogs, link |
+
+An existing file is never overwritten: the recorder refuses to open a path that exists.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+from mcap_ros2.writer import Writer
+
+_BUILTIN = {
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+    "int32", "uint32", "int64", "uint64", "string", "wstring",
+}  # fmt: skip
+_SEPARATOR = "=" * 80
+
+
+def _share_dirs() -> list[Path]:
+    dirs = [Path(sys.prefix) / "share"]
+    for entry in sys.path:
+        cand = Path(entry).parent.parent.parent / "share"
+        if cand.is_dir() and cand not in dirs:
+            dirs.append(cand)
+    return dirs
+
+
+def _msg_file(datatype: str) -> Path:
+    pkg, name = datatype.split("/")[0], datatype.split("/")[-1]
+    for share in _share_dirs():
+        p = share / pkg / "msg" / f"{name}.msg"
+        if p.is_file():
+            return p
+    raise FileNotFoundError(
+        f"message definition {datatype}: expected {pkg}/msg/{name}.msg under "
+        f"{', '.join(map(str, _share_dirs()))}, found none (ROS 2 message wheels missing?)"
+    )
+
+
+def _dependencies(pkg: str, text: str) -> list[str]:
+    deps = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        if re.match(r"^\S+\s+\w+\s*=", line):
+            continue  # a constant
+        ftype = line.split()[0]
+        base = re.sub(r"\[.*\]$", "", ftype)
+        base = re.sub(r"<=\d+", "", base)
+        if base in _BUILTIN:
+            continue
+        deps.append(base if "/" in base else f"{pkg}/{base}")
+    return deps
+
+
+def message_definition(datatype: str) -> str:
+    """The ros2msg schema text for ``pkg/Name`` with every dependency appended (as rosbag2 does)."""
+    root = _msg_file(datatype).read_text()
+    pkg = datatype.split("/")[0]
+    seen: set[str] = set()
+    parts: list[str] = [root]
+    stack = _dependencies(pkg, root)
+    while stack:
+        dep = stack.pop(0)
+        dep_norm = dep.replace("/msg/", "/")
+        if dep_norm in seen:
+            continue
+        seen.add(dep_norm)
+        text = _msg_file(dep_norm).read_text()
+        parts.append(f"{_SEPARATOR}\nMSG: {dep_norm}\n{text}")
+        stack.extend(_dependencies(dep_norm.split("/")[0], text))
+    return "\n".join(parts)
+
+
+TOPICS: dict[str, str] = {
+    "/fishaware/odometry": "nav_msgs/Odometry",
+    "/fishaware/observations": "sensor_msgs/PointCloud2",
+    "/fishaware/fish": "sensor_msgs/PointCloud2",
+    "/fishaware/fish_markers": "visualization_msgs/MarkerArray",
+    "/fishaware/cmd_vel": "geometry_msgs/TwistStamped",
+    "/fishaware/plan": "nav_msgs/Path",
+    "/fishaware/status": "diagnostic_msgs/DiagnosticArray",
+}
+
+
+class McapRecorder:
+    """Writes ROS 2-encoded messages to a new MCAP file.
+
+    Args:
+        path: the file to create; it must not exist yet (recordings are never overwritten).
+        metadata: key/values stored in the file (scenario, seed, config hash, ...).
+    """
+
+    def __init__(self, path: str | Path, metadata: dict[str, str] | None = None) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            raise FileExistsError(f"recording {self.path}: expected a new file, found one already")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = self.path.open("xb")
+        self._writer = Writer(self._fh)
+        self._schemas: dict[str, Any] = {}
+        self.counts: dict[str, int] = {}
+        if metadata:
+            self._writer.add_metadata("fishaware", metadata)
+
+    def write(self, topic: str, message: dict[str, Any], stamp_s: float) -> None:
+        """Write ``message`` (a dict shaped like the topic's ROS type) at ``stamp_s``."""
+        datatype = TOPICS[topic]
+        schema = self._schemas.get(datatype)
+        if schema is None:
+            schema = self._writer.register_msgdef(datatype, message_definition(datatype))
+            self._schemas[datatype] = schema
+        t_ns = round(stamp_s * 1e9)
+        self._writer.write_message(topic, schema, message, log_time=t_ns, publish_time=t_ns)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def close(self) -> None:
+        """Finish the file (writes the index); safe to call twice."""
+        if not self._fh.closed:
+            self._writer.finish()
+            self._fh.close()
+
+    def __enter__(self) -> McapRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
