@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pytest
 
@@ -75,7 +77,7 @@ def test_stale_perception_ramps_to_zero(sup):
         scales.append(d.command_scale)
     assert scales[0] == pytest.approx(1.0)
     assert scales[7] == pytest.approx(1 - 0.7 / 1.5)
-    assert all(b <= a for a, b in zip(scales, scales[1:]))
+    assert all(b <= a for a, b in itertools.pairwise(scales))
     assert scales[-1] == 0.0
     # fresh perception again: nominal, full command
     assert sup.decide(13.0, state(13.0), 13.0, True, False).command_scale == 1.0
