@@ -1,0 +1,354 @@
+"""The 3D multi-fish tracker: stereo fixes in, fish as moving obstacles in world NED out.
+
+``FishTracker.step(obs, pose, now_s)`` takes one frame of ``FishObservations`` (left optical
+frame), moves it into world NED with the camera pose at the image stamp (given directly as
+T_world_cam, or looked up in a ``PoseHistory`` and composed with ``T_body_cam``), predicts every
+track to the image stamp, associates (``estimation.association``), updates (Joseph form,
+``estimation.kalman``; IMM or plain CV, ``estimation.imm``), refines body lengths, starts,
+confirms and deletes tracks by time since last seen, and returns ``FishTracks`` predicted to
+``now_s``. All tracks share one filter time, so a whole frame is one batched numpy update.
+
+Anything wrong with an input is refused with a counted reason in ``rejected`` and the tracker
+keeps running: out-of-order or duplicate frames, frames without a pose, rows with NaN or
+infinite values, covariances that are not symmetric positive-definite.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+from scipy.stats import chi2
+
+from estimation.association import associate
+from estimation.body_length import fuse_body_length
+from estimation.config import TrackerConfig
+from estimation.imm import combine, imm_predict, imm_update
+from estimation.pose_history import PoseHistory
+from fishaware.frames import FloatArray, Frame
+from fishaware.pose import Pose
+from fishaware.types import FishObservations, FishTracks, IntArray, TrackStatus
+
+
+def valid_covariances(cov_m2: FloatArray, rtol: float = 1e-9) -> np.ndarray:
+    """(n,) bool: each (3, 3) covariance is finite, symmetric and positive-definite."""
+    if len(cov_m2) == 0:
+        return np.zeros(0, dtype=bool)
+    finite = np.all(np.isfinite(cov_m2), axis=(1, 2))
+    safe = np.where(finite[:, None, None], cov_m2, np.eye(3))
+    scale = np.max(np.abs(safe), axis=(1, 2))
+    sym = np.max(np.abs(safe - np.swapaxes(safe, 1, 2)), axis=(1, 2)) <= rtol * scale + 1e-300
+    eig_min = np.linalg.eigvalsh(0.5 * (safe + np.swapaxes(safe, 1, 2)))[:, 0]
+    return finite & sym & (eig_min > 0.0)
+
+
+class FishTracker:
+    """Batched multi-fish Kalman tracker (CV or IMM) with time-based track lifecycle.
+
+    Attributes:
+        cfg: the settings.
+        rejected: counts of refused frames and rows, by reason.
+        deleted: counts of deleted tracks, by reason.
+        last_nis: (k,) normalised innovation squared of the last frame's updates.
+        last_assignment: (k, 2) [track id, observation row] pairs of the last frame.
+    """
+
+    def __init__(self, cfg: TrackerConfig | None = None, T_body_cam: Pose | None = None) -> None:
+        self.cfg = cfg if cfg is not None else TrackerConfig()
+        if T_body_cam is not None and (T_body_cam.parent, T_body_cam.child) != (
+            Frame.BODY_FRD,
+            Frame.CAM_LEFT_OPTICAL,
+        ):
+            raise ValueError(
+                "FishTracker.T_body_cam: expected T_body_frd_cam_left_optical, found "
+                f"T_{T_body_cam.parent.value}_{T_body_cam.child.value}"
+            )
+        self.T_body_cam = T_body_cam
+        c = self.cfg
+        if c.model == "cv":
+            self._q = np.array([c.accel_noise_m_s2])
+            self._sojourn = np.array([np.inf])
+            self._mu0 = np.array([1.0])
+        else:
+            self._q = np.array([c.accel_noise_m_s2, c.manoeuvre_accel_noise_m_s2])
+            self._sojourn = np.array([c.quiet_sojourn_s, c.manoeuvre_sojourn_s])
+            p = c.initial_manoeuvre_probability
+            self._mu0 = np.clip(np.array([1.0 - p, p]), 1e-6, 1.0)
+            self._mu0 /= self._mu0.sum()
+        self._gate = float(chi2.ppf(c.gate_probability, 3))
+        self._bl_prior = c.body_length_prior_m
+        M = len(self._q)
+        self._t_s: float | None = None
+        self._next_id = 0
+        self.ids: IntArray = np.zeros(0, np.int64)
+        self.x: FloatArray = np.zeros((0, M, 6))
+        self.P: FloatArray = np.zeros((0, M, 6, 6))
+        self.mu: FloatArray = np.zeros((0, M))
+        self.first_seen_s: FloatArray = np.zeros(0)
+        self.last_seen_s: FloatArray = np.zeros(0)
+        self.confirmed: np.ndarray = np.zeros(0, dtype=bool)
+        self.hint_id: IntArray = np.zeros(0, np.int64)
+        self.bl_mean_m: FloatArray = np.zeros(0)
+        self.bl_var_m2: FloatArray = np.zeros(0)
+        self.rejected: Counter[str] = Counter()
+        self.deleted: Counter[str] = Counter()
+        self.last_nis: FloatArray = np.zeros(0)
+        self.last_assignment: IntArray = np.zeros((0, 2), np.int64)
+
+    @property
+    def time_s(self) -> float | None:
+        """Time the filter state refers to (the stamp of the last frame used), s."""
+        return self._t_s
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    # ----------------------------------------------------------------------------- step
+    def step(self, obs: FishObservations, pose: Pose | PoseHistory, now_s: float) -> FishTracks:
+        """Use one frame of observations and return the tracks predicted to ``now_s``.
+
+        Args:
+            obs: fish seen in one stereo frame, left optical frame.
+            pose: T_world_cam at ``obs.stamp_s`` (WORLD_NED <- CAM_LEFT_OPTICAL), or the
+                vehicle's pose history (composed with the ``T_body_cam`` given at construction).
+            now_s: current time, s; the returned tracks are predicted to it.
+
+        Returns:
+            The tracks at ``now_s``.
+        """
+        T_world_cam = self._accept_frame(obs, pose, now_s)
+        if T_world_cam is None:
+            self._prune(now_s)
+            return self.tracks_at(now_s)
+        stamp = float(obs.stamp_s)
+        z, R, rows = self._valid_rows(obs, T_world_cam)
+        if self._t_s is not None and len(self.ids):
+            self.x, self.P, c = imm_predict(
+                self.x, self.P, self.mu, stamp - self._t_s, self._q, self._sojourn
+            )
+        else:
+            c = self.mu
+        self._t_s = stamp
+        xc, Pc = combine(self.x, self.P, c)
+        ti, oi, _ = associate(
+            xc[:, :3],
+            Pc[:, :3, :3],
+            self.hint_id,
+            z,
+            R,
+            obs.track_id[rows],
+            self._gate,
+            self.cfg.id_hint_bonus,
+        )
+        self.mu = c
+        if len(ti):
+            xu, Pu, mu, nis = imm_update(self.x[ti], self.P[ti], c[ti], z[oi], R[oi])
+            self.x[ti], self.P[ti], self.mu[ti] = xu, Pu, mu
+            self.last_seen_s[ti] = stamp
+            self.hint_id[ti] = obs.track_id[rows[oi]]
+            self.bl_mean_m[ti], self.bl_var_m2[ti], _ = self._fuse_size(obs, rows[oi], ti)
+            self.last_nis = nis
+        else:
+            self.last_nis = np.zeros(0)
+        self.last_assignment = np.stack([self.ids[ti], rows[oi]], axis=1).astype(np.int64)
+        new = np.setdiff1d(np.arange(len(rows)), oi)
+        self._start_tracks(obs, rows[new], z[new], R[new], stamp)
+        span = self.last_seen_s - self.first_seen_s
+        self.confirmed |= span >= self.cfg.confirm_after_s
+        self._prune(now_s)
+        return self.tracks_at(now_s)
+
+    def _accept_frame(
+        self, obs: FishObservations, pose: Pose | PoseHistory, now_s: float
+    ) -> Pose | None:
+        stamp = float(obs.stamp_s)
+        if not np.isfinite(stamp) or not np.isfinite(now_s):
+            self.rejected["frame_stamp_not_finite"] += 1
+            return None
+        if self._t_s is not None and stamp < self._t_s:
+            self.rejected["frame_out_of_order"] += 1
+            return None
+        if self._t_s is not None and stamp == self._t_s:
+            self.rejected["frame_duplicate"] += 1
+            return None
+        if stamp > now_s + self.cfg.stamp_future_tolerance_s:
+            self.rejected["frame_from_future"] += 1
+            return None
+        if isinstance(pose, PoseHistory):
+            if self.T_body_cam is None:
+                raise ValueError(
+                    "FishTracker.step: a PoseHistory needs T_body_cam at construction "
+                    "(StereoRigConfig.T_body_cam()), found None"
+                )
+            T_world_cam = pose.T_world_cam(stamp, self.T_body_cam)
+            if T_world_cam is None:
+                self.rejected["frame_no_pose"] += 1
+                return None
+            return T_world_cam
+        if (pose.parent, pose.child) != (Frame.WORLD_NED, Frame.CAM_LEFT_OPTICAL):
+            raise ValueError(
+                "FishTracker.step: expected T_world_ned_cam_left_optical, found "
+                f"T_{pose.parent.value}_{pose.child.value}"
+            )
+        return pose
+
+    def _valid_rows(
+        self, obs: FishObservations, T_world_cam: Pose
+    ) -> tuple[FloatArray, FloatArray, IntArray]:
+        finite = np.all(np.isfinite(obs.position_m), axis=1)
+        cov_ok = valid_covariances(obs.cov_m2)
+        self.rejected["row_not_finite"] += int(np.sum(~finite))
+        self.rejected["row_cov_not_positive_definite"] += int(np.sum(finite & ~cov_ok))
+        rows = np.flatnonzero(finite & cov_ok).astype(np.int64)
+        z = T_world_cam.apply(obs.position_m[rows]) if len(rows) else np.zeros((0, 3))
+        R = T_world_cam.rotate_cov(obs.cov_m2[rows]) if len(rows) else np.zeros((0, 3, 3))
+        return z, 0.5 * (R + np.swapaxes(R, -1, -2)), rows
+
+    def _fuse_size(
+        self, obs: FishObservations, rows: IntArray, ti: IntArray
+    ) -> tuple[FloatArray, FloatArray, np.ndarray]:
+        c = self.cfg
+        mean, var, used = fuse_body_length(
+            self.bl_mean_m[ti],
+            self.bl_var_m2[ti],
+            obs.body_length_m[rows],
+            obs.body_length_sigma_m[rows],
+            c.body_length_default_sigma_m,
+            c.body_length_sigma_floor_m,
+            c.body_length_range_m,
+        )
+        self.rejected["row_body_length_out_of_range"] += int(
+            np.sum(np.isfinite(obs.body_length_m[rows]) & ~used)
+        )
+        return mean, var, used
+
+    def _start_tracks(
+        self, obs: FishObservations, rows: IntArray, z: FloatArray, R: FloatArray, stamp: float
+    ) -> None:
+        room = self.cfg.max_tracks - len(self.ids)
+        if len(rows) > room:
+            self.rejected["row_max_tracks"] += len(rows) - max(room, 0)
+            keep = max(room, 0)
+            rows, z, R = rows[:keep], z[:keep], R[:keep]
+        k = len(rows)
+        if k == 0:
+            return
+        M = len(self._q)
+        x = np.zeros((k, M, 6))
+        x[:, :, :3] = z[:, None, :]
+        P = np.zeros((k, M, 6, 6))
+        P[:, :, :3, :3] = R[:, None]
+        P[:, :, 3:, 3:] = self.cfg.initial_velocity_sigma_m_s**2 * np.eye(3)
+        ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
+        self._next_id += k
+        c = self.cfg
+        bl = np.full(k, self._bl_prior)
+        bl_var = np.full(k, c.body_length_prior_sigma_m**2)
+        bl, bl_var, used = fuse_body_length(
+            bl,
+            bl_var,
+            obs.body_length_m[rows],
+            obs.body_length_sigma_m[rows],
+            c.body_length_default_sigma_m,
+            c.body_length_sigma_floor_m,
+            c.body_length_range_m,
+        )
+        self.rejected["row_body_length_out_of_range"] += int(
+            np.sum(np.isfinite(obs.body_length_m[rows]) & ~used)
+        )
+        self.ids = np.concatenate([self.ids, ids])
+        self.x = np.concatenate([self.x, x])
+        self.P = np.concatenate([self.P, P])
+        self.mu = np.concatenate([self.mu, np.tile(self._mu0, (k, 1))])
+        self.first_seen_s = np.concatenate([self.first_seen_s, np.full(k, stamp)])
+        self.last_seen_s = np.concatenate([self.last_seen_s, np.full(k, stamp)])
+        self.confirmed = np.concatenate([self.confirmed, np.zeros(k, dtype=bool)])
+        self.hint_id = np.concatenate([self.hint_id, obs.track_id[rows]])
+        self.bl_mean_m = np.concatenate([self.bl_mean_m, bl])
+        self.bl_var_m2 = np.concatenate([self.bl_var_m2, bl_var])
+
+    # ------------------------------------------------------------------------ lifecycle
+    def _expired(self, now_s: float, P: FloatArray) -> dict[str, np.ndarray]:
+        c = self.cfg
+        unseen = now_s - self.last_seen_s
+        sigma_max = np.zeros(len(self.ids))
+        if len(self.ids):
+            _, Pc = combine(self.x, P, self.mu)
+            sigma_max = np.sqrt(np.linalg.eigvalsh(Pc[:, :3, :3])[:, -1])
+        return {
+            "tentative_timeout": ~self.confirmed & (unseen > c.tentative_timeout_s),
+            "coasting_timeout": self.confirmed & (unseen > c.delete_after_s),
+            "covariance_too_large": sigma_max > c.max_position_sigma_m,
+        }
+
+    def _prune(self, now_s: float) -> None:
+        if not len(self.ids):
+            return
+        gone = np.zeros(len(self.ids), dtype=bool)
+        for reason, mask in self._expired(now_s, self.P).items():
+            self.deleted[reason] += int(np.sum(mask & ~gone))
+            gone |= mask
+        if not gone.any():
+            return
+        keep = ~gone
+        for name in (
+            "ids",
+            "x",
+            "P",
+            "mu",
+            "first_seen_s",
+            "last_seen_s",
+            "confirmed",
+            "hint_id",
+            "bl_mean_m",
+            "bl_var_m2",
+        ):
+            setattr(self, name, getattr(self, name)[keep])
+
+    # --------------------------------------------------------------------------- output
+    @property
+    def output_accel_noise_m_s2(self) -> float:
+        """White-acceleration amplitude reported with the tracks, (m/s^2)/sqrt(Hz).
+
+        CV: the model's. IMM: the root-mean-square over tracks of each track's mode-weighted
+        noise ``sqrt(sum_j mu_j q_j^2)``, so a forecast grows as fast as the tracker expects
+        the fish in view to manoeuvre (one number for all tracks: ``FishTracks`` carries one).
+        """
+        if len(self._q) == 1 or not len(self.ids):
+            return float(self._q @ self._mu0 if len(self._q) > 1 else self._q[0])
+        return float(np.sqrt(np.mean(self.mu @ (self._q**2))))
+
+    def tracks_at(self, now_s: float) -> FishTracks:
+        """The current tracks predicted to ``now_s`` (no state change), world NED.
+
+        Tracks that would be deleted by ``now_s`` are left out; status is decided by the time
+        since each track was last seen.
+        """
+        if self._t_s is None or not len(self.ids):
+            return FishTracks.empty(now_s)
+        x, P, mu = self.x, self.P, self.mu
+        if now_s > self._t_s:
+            x, P, mu = imm_predict(x, P, mu, now_s - self._t_s, self._q, self._sojourn)
+        xc, Pc = combine(x, P, mu)
+        expired = self._expired(now_s, P)
+        keep = ~(expired["tentative_timeout"] | expired["coasting_timeout"])
+        keep &= ~expired["covariance_too_large"]
+        unseen = np.maximum(now_s - self.last_seen_s, 0.0)
+        status = np.where(
+            self.confirmed,
+            np.where(unseen > self.cfg.coast_after_s, TrackStatus.COASTING, TrackStatus.CONFIRMED),
+            TrackStatus.TENTATIVE,
+        ).astype(np.int64)
+        return FishTracks(
+            stamp_s=float(max(now_s, self._t_s)),
+            frame=Frame.WORLD_NED,
+            track_id=self.ids[keep],
+            position_m=xc[keep, :3],
+            velocity_m_s=xc[keep, 3:],
+            cov=Pc[keep],
+            body_length_m=self.bl_mean_m[keep],
+            body_length_sigma_m=np.sqrt(self.bl_var_m2[keep]),
+            status=status[keep],
+            time_since_seen_s=unseen[keep],
+            accel_noise_m_s2=self.output_accel_noise_m_s2,
+        )
