@@ -1,0 +1,176 @@
+"""SegmentDepth and BBoxDepth: stereo-matched fins to ``FishObservations``.
+
+Both follow the paper's pipelines (Føre et al. 2025, sections 2.3.4-2.3.5) with a different
+association (``perception.stereo``) and sub-pixel disparity:
+
+- **SegmentDepth**: the fin point is the centroid of its mask (segmentation head or the
+  weight-free in-box segmentation); the disparity starts from the two mask centroids and is
+  refined by NCC of the rectified left box along the right row (parabola peak).
+- **BBoxDepth**: box centres, disparity from the centres' x difference.
+
+``observations_from_detections`` is the image-free path for the closed loop: the simulator's
+observation model gives left and right boxes, and the same association and triangulation turn
+them into observations (box centres, geometry-only cost).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fishaware.config import spec
+from fishaware.frames import Frame
+from fishaware.types import Detections, FishObservations
+from perception.calibration import StereoCalibration
+from perception.segment import mask_centroids, segment_detections
+from perception.stereo import (
+    StereoMatchConfig,
+    StereoMatches,
+    _grey,
+    associate,
+    refine_disparity,
+    search_along_rows,
+)
+from perception.triangulation import body_length_from_fin, triangulate_rectified
+
+PipelineName = Literal["segment_depth", "bbox_depth"]
+
+
+@dataclass(frozen=True, slots=True)
+class DepthConfig:
+    """Settings shared by SegmentDepth and BBoxDepth."""
+
+    pipeline: PipelineName = spec("segment_depth", doc="segment_depth or bbox_depth")
+    right_source: Literal["detector", "search"] = spec(
+        "detector", doc="right boxes from the detector, or found by row search in the right image"
+    )
+    refine: bool = spec(True, doc="SegmentDepth: NCC + parabola sub-pixel disparity")
+    sigma_pixel_px: float = spec(0.5, 0.01, 50.0, "std of the fin point's u and v, px")
+    sigma_disparity_refined_px: float = spec(0.2, 0.01, 50.0, "std of a refined disparity, px")
+    sigma_disparity_centroid_px: float = spec(
+        0.6, 0.01, 50.0, "std of a mask-centroid disparity, px"
+    )
+    sigma_disparity_box_frac: float = spec(
+        0.04, 0.0, 1.0, "std of a box-centre disparity, x box width"
+    )
+    fin_height_bl: float = spec(0.20, 0.01, 1.0, "caudal-fin span as a fraction of body length")
+    body_length_rel_sigma: float = spec(0.2, 0.0, 2.0, "relative std of the fin-based length")
+    stereo: StereoMatchConfig = field(default_factory=StereoMatchConfig)
+
+
+def _empty_matches() -> StereoMatches:
+    return StereoMatches(
+        np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 4))
+    )
+
+
+def _finish(
+    calib: StereoCalibration,
+    cfg: DepthConfig,
+    left: Detections,
+    li: NDArray[np.int64],
+    u: NDArray[np.float64],
+    v: NDArray[np.float64],
+    d: NDArray[np.float64],
+    sigma_d: NDArray[np.float64],
+) -> FishObservations:
+    p, cov = triangulate_rectified(calib, u, v, d, cfg.sigma_pixel_px, sigma_d)
+    ok = np.isfinite(p).all(axis=1)
+    boxes = calib.rectify_boxes(left.xyxy_px[li], Frame.CAM_LEFT_OPTICAL)
+    bl, bl_sigma = body_length_from_fin(
+        calib, boxes[:, 3] - boxes[:, 1], p[:, 2], cfg.fin_height_bl, cfg.body_length_rel_sigma
+    )
+    return FishObservations(
+        left.stamp_s,
+        Frame.CAM_LEFT_OPTICAL,
+        p[ok],
+        cov[ok],
+        left.track_id[li][ok],
+        bl[ok],
+        bl_sigma[ok],
+        None if left.gt_fish_id is None else left.gt_fish_id[li][ok],
+    )
+
+
+def observations_from_detections(
+    calib: StereoCalibration, left: Detections, right: Detections, cfg: DepthConfig
+) -> FishObservations:
+    """Image-free stereo: associate boxes by geometry, triangulate box centres (fast path)."""
+    m = associate(calib, left, right, cfg.stereo)
+    if len(m) == 0:
+        return FishObservations.empty(left.stamp_s)
+    cl = calib.rectify_points(left.centre_px[m.left_index], Frame.CAM_LEFT_OPTICAL)
+    cr = 0.5 * (m.right_box_rect_px[:, :2] + m.right_box_rect_px[:, 2:])
+    w = m.right_box_rect_px[:, 2] - m.right_box_rect_px[:, 0]
+    sd = np.hypot(cfg.sigma_disparity_centroid_px, cfg.sigma_disparity_box_frac * w)
+    return _finish(calib, cfg, left, m.left_index, cl[:, 0], cl[:, 1], cl[:, 0] - cr[:, 0], sd)
+
+
+class StereoDepth:
+    """SegmentDepth or BBoxDepth on one stereo frame: ``process(left_image, ..., dets)``."""
+
+    def __init__(self, calib: StereoCalibration, cfg: DepthConfig) -> None:
+        self.calib = calib
+        self.cfg = cfg
+
+    def match(
+        self,
+        left: Detections,
+        right: Detections | None,
+        left_image: NDArray[np.uint8],
+        right_image: NDArray[np.uint8],
+    ) -> StereoMatches:
+        """Stereo pairs for the left detections (association or row search)."""
+        if self.cfg.right_source == "search" or right is None:
+            if len(left) == 0:
+                return _empty_matches()
+            return search_along_rows(self.calib, left, left_image, right_image, self.cfg.stereo)
+        return associate(self.calib, left, right, self.cfg.stereo, left_image, right_image)
+
+    def process(
+        self,
+        left_image: NDArray[np.uint8],
+        right_image: NDArray[np.uint8],
+        left: Detections,
+        right: Detections | None,
+    ) -> tuple[FishObservations, StereoMatches]:
+        """Fish observations (left optical frame) and the stereo matches behind them."""
+        m = self.match(left, right, left_image, right_image)
+        if len(m) == 0:
+            return FishObservations.empty(left.stamp_s), m
+        calib, cfg = self.calib, self.cfg
+        li = m.left_index
+        cr_box = 0.5 * (m.right_box_rect_px[:, :2] + m.right_box_rect_px[:, 2:])
+        wr = m.right_box_rect_px[:, 2] - m.right_box_rect_px[:, 0]
+        if cfg.pipeline == "bbox_depth":
+            cl = calib.rectify_points(left.centre_px[li], Frame.CAM_LEFT_OPTICAL)
+            sd = np.hypot(cfg.sigma_disparity_centroid_px, cfg.sigma_disparity_box_frac * wr)
+            obs = _finish(calib, cfg, left, li, cl[:, 0], cl[:, 1], cl[:, 0] - cr_box[:, 0], sd)
+            return obs, m
+        lsel = left.select(li)
+        lmasks = lsel.masks if lsel.masks is not None else segment_detections(left_image, lsel)
+        cl = calib.rectify_points(mask_centroids(lsel, lmasks), Frame.CAM_LEFT_OPTICAL)
+        d = np.empty(len(m))
+        sd = np.full(len(m), cfg.sigma_disparity_centroid_px)
+        have_right = m.right_index >= 0
+        if right is not None and np.any(have_right):
+            rsel = right.select(m.right_index[have_right])
+            rmasks = rsel.masks if rsel.masks is not None else segment_detections(right_image, rsel)
+            crr = calib.rectify_points(mask_centroids(rsel, rmasks), Frame.CAM_RIGHT_OPTICAL)
+            d[have_right] = cl[have_right, 0] - crr[:, 0]
+        lbox = calib.rectify_boxes(lsel.xyxy_px, Frame.CAM_LEFT_OPTICAL)
+        lcb = 0.5 * (lbox[:, 0] + lbox[:, 2])
+        d[~have_right] = lcb[~have_right] - cr_box[~have_right, 0]
+        if cfg.refine:
+            gl, gr = _grey(left_image), _grey(right_image)
+            for k in range(len(m)):
+                dk, score = refine_disparity(
+                    calib, gl, gr, lbox[k], float(d[k]), cfg.stereo.refine_radius_px
+                )
+                if np.isfinite(score) and score >= cfg.stereo.min_refine_ncc:
+                    d[k] = dk
+                    sd[k] = cfg.sigma_disparity_refined_px
+        return _finish(calib, cfg, left, li, cl[:, 0], cl[:, 1], d, sd), m

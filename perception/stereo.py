@@ -1,0 +1,247 @@
+"""Stereo association of left and right detections, and sub-pixel disparity refinement.
+
+On rectified images a fin's two views share a row, and its disparity lies in a window set by
+the working range (``f b / Z_max`` to ``f b / Z_min``). Association is therefore a 1-D problem:
+pairs outside the row tolerance or the disparity window are infeasible, the rest are scored by
+row offset, box-size ratio and appearance (normalised cross-correlation of small rectified
+patches), and assigned with the Hungarian algorithm (``scipy.optimize.linear_sum_assignment``).
+This replaces the paper's raw IoU cost (section 2.3.4), which fails when a near fin shifts by
+more than its own width between the views.
+
+``search_along_rows`` is the detector-free alternative for the right image: each left box's
+rectified patch is slid along its row in the right image over the disparity window.
+
+``refine_disparity`` fits a parabola to the NCC scores around the best integer shift.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+from fishaware.config import spec
+from fishaware.frames import FloatArray, Frame
+from fishaware.types import Detections, IntArray
+from perception.calibration import StereoCalibration
+
+_INFEASIBLE = 1e9
+_DESC_PX = 12
+
+
+@dataclass(frozen=True, slots=True)
+class StereoMatchConfig:
+    """Settings of the stereo association."""
+
+    range_min_m: float = spec(0.3, 0.05, 50.0, "nearest fin depth to look for, m")
+    range_max_m: float = spec(6.0, 0.1, 100.0, "farthest fin depth to look for, m")
+    row_tolerance_px: float = spec(2.0, 0.0, 100.0, "row offset always allowed, px (rectified)")
+    row_tolerance_frac: float = spec(0.25, 0.0, 2.0, "extra row offset allowed, x box height")
+    sigma_row_frac: float = spec(0.06, 0.001, 1.0, "row-offset scale of the cost, x box height")
+    sigma_log_size: float = spec(0.15, 0.01, 2.0, "size-ratio scale of the cost (log ratio)")
+    sigma_appearance: float = spec(0.25, 0.01, 2.0, "appearance scale of the cost (1 - NCC)")
+    max_cost: float = spec(20.0, 0.1, 1000.0, "pairs costing more stay unmatched")
+    min_search_ncc: float = spec(0.6, -1.0, 1.0, "row search: lowest NCC accepted as a match")
+    refine_radius_px: float = spec(3.0, 1.0, 50.0, "sub-pixel refinement search radius, px")
+    min_refine_ncc: float = spec(0.5, -1.0, 1.0, "refined disparity kept only above this NCC")
+
+    def __post_init__(self) -> None:
+        if self.range_max_m <= self.range_min_m:
+            raise ValueError(
+                f"range_max_m: expected more than range_min_m={self.range_min_m}, "
+                f"found {self.range_max_m}"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class StereoMatches:
+    """Left-right pairs (m matches), rectified.
+
+    Attributes:
+        left_index: (m,) row in the left Detections.
+        right_index: (m,) row in the right Detections; -1 where the right box was found by
+            searching the right image (no right detection).
+        cost: (m,) association cost (lower is better) or 1 - NCC for row search.
+        right_box_rect_px: (m, 4) the matched right box in rectified right pixels.
+    """
+
+    left_index: IntArray
+    right_index: IntArray
+    cost: FloatArray
+    right_box_rect_px: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.left_index)
+
+
+def disparity_window_px(calib: StereoCalibration, cfg: StereoMatchConfig) -> tuple[float, float]:
+    """Smallest and largest disparity of a fin in the working range, px."""
+    return float(calib.disparity_px(cfg.range_max_m)), float(calib.disparity_px(cfg.range_min_m))
+
+
+def _grey(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    if image.ndim == 3:
+        return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+    return image
+
+
+def _descriptors(
+    calib: StereoCalibration, grey: NDArray[np.uint8], boxes_rect: FloatArray, camera: Frame
+) -> FloatArray:
+    """(n, DESC*DESC) zero-mean unit-norm descriptors of rectified box patches."""
+    out = np.zeros((len(boxes_rect), _DESC_PX * _DESC_PX), dtype=np.float64)
+    for i, (x1, y1, x2, y2) in enumerate(boxes_rect):
+        w = max(round(x2 - x1), 2)
+        h = max(round(y2 - y1), 2)
+        patch = calib.rectified_patch(grey, camera, x1, y1, w, h)
+        small = cv2.resize(patch, (_DESC_PX, _DESC_PX), interpolation=cv2.INTER_AREA)
+        v = small.astype(np.float64).ravel()
+        v -= v.mean()
+        norm = np.linalg.norm(v)
+        out[i] = v / norm if norm > 1e-9 else 0.0
+    return out
+
+
+def associate(
+    calib: StereoCalibration,
+    left: Detections,
+    right: Detections,
+    cfg: StereoMatchConfig,
+    left_image: NDArray[np.uint8] | None = None,
+    right_image: NDArray[np.uint8] | None = None,
+) -> StereoMatches:
+    """Match left and right detections along epipolar rows (Hungarian, gated).
+
+    Appearance enters the cost only when both images are given (the observation-model path
+    has none and uses geometry alone).
+    """
+    if left.camera != Frame.CAM_LEFT_OPTICAL or right.camera != Frame.CAM_RIGHT_OPTICAL:
+        raise ValueError(
+            f"associate: expected left then right detections, found {left.camera.value} "
+            f"and {right.camera.value}"
+        )
+    bl = calib.rectify_boxes(left.xyxy_px, Frame.CAM_LEFT_OPTICAL)
+    br = calib.rectify_boxes(right.xyxy_px, Frame.CAM_RIGHT_OPTICAL)
+    if len(bl) == 0 or len(br) == 0:
+        return StereoMatches(
+            np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 4))
+        )
+    cost = pair_costs(calib, bl, br, cfg)
+    if left_image is not None and right_image is not None:
+        feasible = cost < _INFEASIBLE
+        rows = np.flatnonzero(feasible.any(axis=1))
+        cols = np.flatnonzero(feasible.any(axis=0))
+        dl = _descriptors(calib, _grey(left_image), bl[rows], Frame.CAM_LEFT_OPTICAL)
+        dr = _descriptors(calib, _grey(right_image), br[cols], Frame.CAM_RIGHT_OPTICAL)
+        ncc = dl @ dr.T
+        app = ((1.0 - ncc) / cfg.sigma_appearance) ** 2
+        sub = cost[np.ix_(rows, cols)]
+        cost[np.ix_(rows, cols)] = np.where(sub < _INFEASIBLE, sub + app, sub)
+    li, ri = linear_sum_assignment(cost)
+    keep = cost[li, ri] <= cfg.max_cost
+    li, ri = li[keep], ri[keep]
+    return StereoMatches(li.astype(np.int64), ri.astype(np.int64), cost[li, ri], br[ri])
+
+
+def pair_costs(
+    calib: StereoCalibration, bl: FloatArray, br: FloatArray, cfg: StereoMatchConfig
+) -> FloatArray:
+    """(nl, nr) geometric costs of rectified box pairs; ``1e9`` where the pair is infeasible."""
+    d_lo, d_hi = disparity_window_px(calib, cfg)
+    cl = 0.5 * (bl[:, None, :2] + bl[:, None, 2:])
+    cr = 0.5 * (br[None, :, :2] + br[None, :, 2:])
+    hl = np.maximum(bl[:, None, 3] - bl[:, None, 1], 1.0)
+    hr = np.maximum(br[None, :, 3] - br[None, :, 1], 1.0)
+    wl = np.maximum(bl[:, None, 2] - bl[:, None, 0], 1.0)
+    wr = np.maximum(br[None, :, 2] - br[None, :, 0], 1.0)
+    h = 0.5 * (hl + hr)
+    dy = cl[..., 1] - cr[..., 1]
+    d = cl[..., 0] - cr[..., 0]
+    row_tol = cfg.row_tolerance_px + cfg.row_tolerance_frac * h
+    margin = 0.5 * np.maximum(wl, wr)  # box centres of a wide oblique fin may disagree
+    feasible = (np.abs(dy) <= row_tol) & (d >= d_lo - margin) & (d <= d_hi + margin)
+    sigma_row = np.maximum(cfg.sigma_row_frac * h, 0.5)
+    c = (
+        (dy / sigma_row) ** 2
+        + (np.log(hl / hr) / cfg.sigma_log_size) ** 2
+        + 0.5 * (np.log(wl / wr) / cfg.sigma_log_size) ** 2
+    )
+    return np.where(feasible, c, _INFEASIBLE)
+
+
+def _ncc_row(template: NDArray[np.uint8], strip: NDArray[np.uint8]) -> FloatArray:
+    res = cv2.matchTemplate(strip, template, cv2.TM_CCOEFF_NORMED)
+    return np.asarray(res[0], dtype=np.float64)
+
+
+def search_along_rows(
+    calib: StereoCalibration,
+    left: Detections,
+    left_image: NDArray[np.uint8],
+    right_image: NDArray[np.uint8],
+    cfg: StereoMatchConfig,
+) -> StereoMatches:
+    """Find each left box in the right image by NCC along its rectified row (no right detector)."""
+    gl, gr = _grey(left_image), _grey(right_image)
+    bl = calib.rectify_boxes(left.xyxy_px, Frame.CAM_LEFT_OPTICAL)
+    d_lo, d_hi = disparity_window_px(calib, cfg)
+    li, costs, boxes = [], [], []
+    for i, (x1, y1, x2, y2) in enumerate(bl):
+        w, h = max(round(x2 - x1), 3), max(round(y2 - y1), 3)
+        tmpl = calib.rectified_patch(gl, Frame.CAM_LEFT_OPTICAL, x1, y1, w, h)
+        if float(tmpl.std()) < 1.0:
+            continue
+        sx0 = np.floor(x1 - d_hi)
+        sw = int(np.ceil(d_hi - d_lo)) + w + 1
+        strip = calib.rectified_patch(gr, Frame.CAM_RIGHT_OPTICAL, sx0, y1, sw, h)
+        scores = _ncc_row(tmpl, strip)
+        k = int(np.argmax(scores))
+        if scores[k] < cfg.min_search_ncc:
+            continue
+        shift = (x1 - sx0) - k  # disparity of the box's left edge
+        li.append(i)
+        costs.append(1.0 - scores[k])
+        boxes.append([x1 - shift, y1, x2 - shift, y2])
+    return StereoMatches(
+        np.asarray(li, np.int64),
+        -np.ones(len(li), np.int64),
+        np.asarray(costs, dtype=np.float64),
+        np.asarray(boxes, dtype=np.float64).reshape(-1, 4),
+    )
+
+
+def refine_disparity(
+    calib: StereoCalibration,
+    left_grey: NDArray[np.uint8],
+    right_grey: NDArray[np.uint8],
+    box_left_rect_px: FloatArray,
+    disparity0_px: float,
+    radius_px: float,
+) -> tuple[float, float]:
+    """Sub-pixel disparity of one rectified left box near ``disparity0_px``.
+
+    The box's rectified patch is correlated (NCC) with the right image at integer shifts
+    within ``radius_px`` of the initial disparity; a parabola through the best score and its
+    neighbours gives the sub-pixel peak. Returns ``(disparity_px, peak_ncc)``; the peak is NaN
+    when the patch is flat or the best shift lies on the search border.
+    """
+    x1, y1, x2, y2 = (float(v) for v in box_left_rect_px)
+    w, h = max(round(x2 - x1), 3), max(round(y2 - y1), 3)
+    tmpl = calib.rectified_patch(left_grey, Frame.CAM_LEFT_OPTICAL, x1, y1, w, h)
+    if float(tmpl.std()) < 1.0:
+        return disparity0_px, float("nan")
+    r = int(np.ceil(radius_px)) + 1
+    d_int = round(disparity0_px)
+    sx0 = x1 - d_int - r
+    strip = calib.rectified_patch(right_grey, Frame.CAM_RIGHT_OPTICAL, sx0, y1, w + 2 * r, h)
+    scores = _ncc_row(tmpl, strip)  # index k <-> disparity d_int + r - k
+    k = int(np.argmax(scores))
+    if k == 0 or k == len(scores) - 1:
+        return disparity0_px, float("nan")
+    s0, s1, s2 = scores[k - 1], scores[k], scores[k + 1]
+    denom = s0 - 2.0 * s1 + s2
+    delta = 0.5 * (s0 - s2) / denom if denom < 0 else 0.0
+    return float(d_int + r - (k + delta)), float(s1)
