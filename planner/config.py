@@ -1,0 +1,107 @@
+"""Settings of the fish-aware MPC planner (one frozen dataclass, YAML section ``planner``).
+
+The vehicle's radius is not here: it is ``fishaware.rig.VehicleBodyConfig.hull_radius_m``, passed
+to the planner next to this config, so the simulator, perception and planner share one number.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fishaware.config import spec
+
+
+@dataclass(frozen=True, slots=True)
+class PlannerConfig:
+    """Horizon, model limits, weights, standoff, pen, slowdown, fallback and solver settings."""
+
+    # Horizon and planning model (a double integrator per axis: north, east, down, yaw).
+    horizon_steps: int = spec(20, 2, 200, "number of stages H in the horizon")
+    dt_s: float = spec(0.25, 0.01, 5.0, "stage length, s", lo_open=True)
+    max_speed_horizontal_m_s: float = spec(0.5, 0.01, 5.0, "horizontal speed limit, m/s")
+    max_speed_vertical_m_s: float = spec(0.3, 0.01, 5.0, "vertical speed limit, m/s")
+    max_yaw_rate_deg_s: float = spec(30.0, 1.0, 360.0, "yaw rate limit, deg/s")
+    max_accel_horizontal_m_s2: float = spec(0.4, 0.01, 10.0, "north/east acceleration limit, m/s^2")
+    max_accel_vertical_m_s2: float = spec(0.3, 0.01, 10.0, "vertical acceleration limit, m/s^2")
+    max_yaw_accel_deg_s2: float = spec(60.0, 1.0, 2000.0, "yaw acceleration limit, deg/s^2")
+
+    # Cost weights (per stage unless stated).
+    weight_position_horizontal: float = spec(4.0, 0.0, 1e6, "north/east tracking, 1/m^2")
+    weight_position_vertical: float = spec(8.0, 0.0, 1e6, "depth tracking, 1/m^2")
+    weight_yaw: float = spec(1.0, 0.0, 1e6, "heading tracking, 1/rad^2")
+    weight_velocity: float = spec(1.0, 0.0, 1e6, "feed-forward velocity tracking, s^2/m^2")
+    weight_yaw_rate: float = spec(0.1, 0.0, 1e6, "yaw rate, s^2/rad^2")
+    weight_accel: float = spec(0.5, 1e-6, 1e6, "control effort (acceleration), s^4/m^2")
+    weight_yaw_accel: float = spec(0.1, 1e-6, 1e6, "control effort (yaw acceleration), s^4/rad^2")
+    weight_smoothness: float = spec(2.0, 0.0, 1e6, "change of acceleration between stages")
+    terminal_weight_factor: float = spec(4.0, 0.0, 1e4, "extra weight on the last stage's tracking")
+    slack_linear_weight: float = spec(2e3, 0.0, 1e9, "soft-constraint slack penalty, 1/m")
+    slack_quadratic_weight: float = spec(2e4, 0.0, 1e9, "soft-constraint slack penalty, 1/m^2")
+
+    # Fish standoff.
+    standoff_body_lengths: float = spec(
+        3.8, 0.0, 50.0, "k_BL: soft standoff in body lengths (plus vehicle radius and z sigma)"
+    )
+    hard_min_body_lengths: float = spec(
+        1.0, 0.0, 50.0, "hard minimum in body lengths (plus vehicle radius), never planned through"
+    )
+    sigma_multiplier: float = spec(
+        1.0, 0.0, 10.0, "z: standoff grows by z times the position sigma"
+    )
+    max_fish: int = spec(50, 0, 500, "most fish given constraints in one solve")
+    relevance_margin_m: float = spec(
+        0.5, 0.0, 100.0, "fish that cannot come this close to the standoff are left out, m"
+    )
+
+    # Net pen keep-out and depth limits (soft, heavy slack).
+    pen_centre_m: tuple[float, float] = spec((0.0, 0.0), doc="net pen centre (north, east), m")
+    pen_radius_m: float = spec(25.0, 0.5, 500.0, "net radius, m")
+    net_margin_m: float = spec(0.5, 0.0, 50.0, "keep the hull this far inside the net, m")
+    min_depth_m: float = spec(0.5, -10.0, 500.0, "shallowest planned depth, m")
+    max_depth_m: float = spec(20.0, 0.0, 500.0, "deepest planned depth, m")
+
+    # Fish-aware slowdown.
+    slowdown_start_body_lengths: float = spec(
+        8.0, 0.0, 100.0, "fish closer than this (body lengths + radius) slow the vehicle"
+    )
+    slowdown_closeness_gain: float = spec(0.6, 0.0, 1.0, "speed reduction at the hard minimum")
+    slowdown_flee_gain: float = spec(0.4, 0.0, 1.0, "extra reduction for a fish fleeing fast")
+    flee_speed_ref_m_s: float = spec(
+        0.5, 0.01, 10.0, "fleeing speed giving the full flee reduction"
+    )
+    min_speed_scale: float = spec(0.2, 0.0, 1.0, "the slowdown never goes below this fraction")
+
+    # Fallback.
+    back_away_speed_m_s: float = spec(0.3, 0.0, 2.0, "speed of the back-away fallback, m/s")
+
+    # Solver.
+    max_scp_iterations: int = spec(3, 1, 50, "QP solves per tick (sequential convex programming)")
+    scp_tolerance_m: float = spec(0.005, 1e-6, 1.0, "SCP stops when the plan moves less than this")
+    time_budget_s: float = spec(0.08, 0.0, 10.0, "over this solve time the plan is discarded, s")
+    verify_tolerance_m: float = spec(0.005, 0.0, 1.0, "allowed hard-minimum shortfall in checks, m")
+    osqp_eps_abs: float = spec(1e-5, 1e-10, 1e-1, "OSQP absolute tolerance")
+    osqp_eps_rel: float = spec(1e-5, 1e-10, 1e-1, "OSQP relative tolerance")
+    osqp_max_iter: int = spec(4000, 10, 1000000, "OSQP iteration limit")
+    osqp_polish: bool = spec(True, doc="OSQP solution polishing (exact active set)")
+
+    def __post_init__(self) -> None:
+        if self.hard_min_body_lengths > self.standoff_body_lengths:
+            raise ValueError(
+                "planner.hard_min_body_lengths: expected <= standoff_body_lengths "
+                f"({self.standoff_body_lengths}), found {self.hard_min_body_lengths}"
+            )
+        if self.min_depth_m >= self.max_depth_m:
+            raise ValueError(
+                f"planner.min_depth_m: expected < max_depth_m ({self.max_depth_m}), "
+                f"found {self.min_depth_m}"
+            )
+        if self.net_margin_m >= self.pen_radius_m:
+            raise ValueError(
+                f"planner.net_margin_m: expected < pen_radius_m ({self.pen_radius_m}), "
+                f"found {self.net_margin_m}"
+            )
+
+    @property
+    def times_offsets_s(self) -> tuple[float, ...]:
+        """Stage times relative to now, s: ``dt, 2 dt, ..., H dt`` (the states x_1..x_H)."""
+        return tuple(self.dt_s * (k + 1) for k in range(self.horizon_steps))

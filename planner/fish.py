@@ -1,0 +1,148 @@
+"""Fish as obstacles for the MPC: standoff distances, which fish to consider, and the slowdown.
+
+Standoff (m) from fish i at stage k, centre to centre::
+
+    d_soft_ik = k_BL * BL_i + r_vehicle + z * sigma_ik     (soft, heavy slack penalty)
+    d_hard_i  = hard_BL * BL_i + r_vehicle                  (hard, never planned through)
+
+``sigma_ik`` is the square root of the largest eigenvalue of the predicted position covariance,
+so the standoff grows with the uncertainty in every direction. Salmon keep ~3.8 body lengths
+from an intrusive object (Zhang et al. 2024), hence the default ``k_BL = 3.8``.
+
+Fish selection rule (documented in docs/planner.md): within one horizon the vehicle can move at
+most ``v_max * (t_k - now)`` from where it is, so fish i can constrain stage k only if
+``|f_ik - p_0| - d_soft_ik < v_max * (t_k - now)``. Its threat is
+``min_k (|f_ik - p_0| - d_soft_ik - v_max (t_k - now))``; a fish with threat above
+``relevance_margin_m`` cannot reach its standoff of any reachable plan point and is left out.
+Of the rest the ``max_fish`` with the smallest threat are kept (nearest-to-violation first).
+The rule is complete: every fish that could be violated is kept whenever there are at most
+``max_fish`` of them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fishaware.frames import FloatArray
+from fishaware.types import FishForecast, IntArray
+from planner.config import PlannerConfig
+
+
+def position_sigma_m(cov_m2: FloatArray) -> FloatArray:
+    """Sqrt of the largest eigenvalue of each (..., 3, 3) covariance, m."""
+    sym = 0.5 * (cov_m2 + np.swapaxes(cov_m2, -1, -2))
+    lam = np.linalg.eigvalsh(sym)[..., -1]
+    return np.asarray(np.sqrt(np.maximum(lam, 0.0)), dtype=np.float64)
+
+
+def standoff_m(
+    fish: FishForecast, cfg: PlannerConfig, r_vehicle_m: float
+) -> tuple[FloatArray, FloatArray]:
+    """Soft standoff (n, H) and hard minimum (n,) centre-to-centre distances, m."""
+    bl = fish.body_length_m
+    d_hard = cfg.hard_min_body_lengths * bl + r_vehicle_m
+    sigma = position_sigma_m(fish.cov_m2) if len(fish) else np.zeros((0, len(fish.times_s)))
+    d_soft = cfg.standoff_body_lengths * bl[:, None] + r_vehicle_m + cfg.sigma_multiplier * sigma
+    return d_soft, d_hard
+
+
+def select_fish(
+    fish: FishForecast,
+    position_m: FloatArray,
+    now_s: float,
+    d_soft_m: FloatArray,
+    reach_speed_m_s: float,
+    cfg: PlannerConfig,
+) -> tuple[IntArray, FloatArray]:
+    """Indices of the fish the MPC constrains (most threatening first) and every fish's threat.
+
+    Args:
+        fish: the forecast (n fish, H stages).
+        position_m: (3,) vehicle position now, world NED, m.
+        now_s: current time, s.
+        d_soft_m: (n, H) soft standoffs, m.
+        reach_speed_m_s: fastest the vehicle can move in any direction, m/s.
+        cfg: planner settings (``max_fish``, ``relevance_margin_m``).
+
+    Returns:
+        ``(indices, threat_m)``: (k,) selected rows of ``fish``; (n,) threat of each fish, m.
+    """
+    if len(fish) == 0:
+        return np.zeros(0, np.int64), np.zeros(0)
+    dist = np.linalg.norm(fish.position_m - position_m, axis=2)
+    reach = reach_speed_m_s * np.maximum(fish.times_s - now_s, 0.0)
+    threat = np.min(dist - d_soft_m - reach[None, :], axis=1)
+    order = np.argsort(threat, kind="stable")
+    keep = order[threat[order] < cfg.relevance_margin_m][: cfg.max_fish]
+    return keep.astype(np.int64), threat
+
+
+def fish_positions_now(fish: FishForecast, now_s: float) -> FloatArray:
+    """(n, 3) fish positions extrapolated back from the first stage to ``now_s``, m."""
+    if len(fish) == 0:
+        return np.zeros((0, 3))
+    f0: FloatArray = fish.position_m[:, 0] - fish.velocity_m_s * (fish.times_s[0] - now_s)
+    return f0
+
+
+def speed_scale(
+    position_m: FloatArray,
+    velocity_m_s: FloatArray,
+    fish: FishForecast,
+    now_s: float,
+    cfg: PlannerConfig,
+    r_vehicle_m: float,
+) -> float:
+    """Fish-aware slowdown factor in ``[min_speed_scale, 1]``.
+
+    For each fish nearer than ``d_slow = slowdown_start_BL * BL + r_vehicle``::
+
+        closeness = clip((d_slow - dist) / (d_slow - d_hard), 0, 1)
+        flee      = clip(v_away / flee_speed_ref, 0, 1)   (fish speed away from the vehicle)
+        reduction = closeness_gain * closeness + flee_gain * flee
+
+    and ``scale = max(min_speed_scale, 1 - max_i reduction_i)``: the vehicle slows in proportion
+    to how close the nearby fish are and how fast they flee from it (a fleeing fish is a
+    disturbed fish, so the vehicle backs off its pace before the school scatters).
+    """
+    if len(fish) == 0:
+        return 1.0
+    f_now = fish_positions_now(fish, now_s)
+    rel = f_now - np.asarray(position_m)
+    dist = np.linalg.norm(rel, axis=1)
+    away = rel / np.maximum(dist, 1e-9)[:, None]
+    v_away = np.einsum("ij,ij->i", fish.velocity_m_s - np.asarray(velocity_m_s), away)
+    bl = fish.body_length_m
+    d_hard = cfg.hard_min_body_lengths * bl + r_vehicle_m
+    d_slow = np.maximum(cfg.slowdown_start_body_lengths * bl + r_vehicle_m, d_hard + 1e-6)
+    near = dist < d_slow
+    if not np.any(near):
+        return 1.0
+    closeness = np.clip((d_slow - dist) / (d_slow - d_hard), 0.0, 1.0)
+    flee = np.clip(v_away / cfg.flee_speed_ref_m_s, 0.0, 1.0)
+    reduction = cfg.slowdown_closeness_gain * closeness + cfg.slowdown_flee_gain * flee
+    worst = float(np.max(reduction[near]))
+    return float(np.clip(1.0 - worst, cfg.min_speed_scale, 1.0))
+
+
+def check_forecast(fish: FishForecast, times_s: FloatArray) -> str | None:
+    """Why ``fish`` cannot be used with the horizon ``times_s``, or None when it can."""
+    if len(fish.times_s) != len(times_s) or not np.allclose(fish.times_s, times_s, atol=1e-6):
+        return (
+            f"FishForecast.times_s: expected the planner's {len(times_s)} stage times "
+            f"starting {times_s[0]:.3f} s, found {len(fish.times_s)} starting "
+            f"{fish.times_s[0] if len(fish.times_s) else float('nan'):.3f} s"
+        )
+    if len(fish) == 0:
+        return None
+    for name, arr in (
+        ("position_m", fish.position_m),
+        ("cov_m2", fish.cov_m2),
+        ("velocity_m_s", fish.velocity_m_s),
+        ("body_length_m", fish.body_length_m),
+    ):
+        if not np.all(np.isfinite(arr)):
+            return f"FishForecast.{name}: expected finite values, found NaN or inf"
+    if np.any(fish.body_length_m <= 0):
+        return "FishForecast.body_length_m: expected > 0, found a non-positive length"
+    return None

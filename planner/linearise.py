@@ -1,0 +1,94 @@
+"""Linearisation of the non-convex distance constraints into half-spaces (the SCP step).
+
+For a fish at ``f`` and a linearisation point ``p_bar`` (the previous plan, shifted), the
+constraint ``|p - f| >= d`` is replaced by ``n . (p - f) >= d`` with ``n = d|p - f|/dp`` at
+``p_bar`` (casadi derives the Jacobian from the distance expression). Every point of that
+half-space is at least ``d`` from ``f`` (Cauchy-Schwarz), so the convexified plan is safe.
+
+Tie-break: a plan heading straight at a fish sees ``n`` pointing back along its path, and the
+half-space only lets it stop in front of the fish. When ``n`` lies within 60 deg of straight
+back along the horizontal travel direction ``t``, it is turned to the 60 deg cone's edge on the
+side the point already lies (starboard when exactly on the line). The turned ``n`` is still a
+unit vector, so the half-space stays safe; it equals the true gradient once the plan has swung
+past 60 deg, so at the point of closest approach the standoff is met exactly.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from fishaware.frames import FloatArray
+from fishaware.types import MissionReference
+from planner.config import PlannerConfig
+
+_TIE_BREAK_RAD = np.deg2rad(60.0)
+
+
+@lru_cache(maxsize=64)
+def _distance_jacobian(count: int) -> ca.Function:
+    p = ca.SX.sym("p", 3)
+    f = ca.SX.sym("f", 3)
+    d = ca.norm_2(p - f)
+    fun = ca.Function("dist", [p, f], [d, ca.jacobian(d, p)])
+    return fun.map(count)
+
+
+def distance_and_normal(p_m: FloatArray, f_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Distances (m,) and casadi Jacobians (m, 3) of ``|p - f|`` for rows of (m, 3) arrays."""
+    m = len(p_m)
+    if m == 0:
+        return np.zeros(0), np.zeros((0, 3))
+    d, jac = _distance_jacobian(m)(p_m.T, f_m.T)
+    return np.asarray(d).ravel(), np.asarray(jac).reshape(m, 3)
+
+
+def travel_directions(reference: MissionReference, position_m: FloatArray) -> FloatArray:
+    """(H, 2) unit horizontal travel directions of the reference (zeros where it stands still)."""
+    v = reference.velocity_m_s[:, :2].copy()
+    speed = np.linalg.norm(v, axis=1)
+    still = speed < 1e-6
+    if np.any(still):
+        ahead = reference.position_m[:, :2] - np.asarray(position_m)[None, :2]
+        v[still] = ahead[still]
+        speed = np.linalg.norm(v, axis=1)
+    out = np.zeros_like(v)
+    ok = speed > 1e-3
+    out[ok] = v[ok] / speed[ok, None]
+    return out
+
+
+def fish_normals(p_lin_m: FloatArray, fish_m: FloatArray, travel: FloatArray) -> FloatArray:
+    """(k, H, 3) unit normals for k fish at (k, H, 3) around the plan points (H, 3)."""
+    k, H = fish_m.shape[:2]
+    if k == 0:
+        return np.zeros((0, H, 3))
+    P = np.broadcast_to(p_lin_m[None], (k, H, 3)).reshape(-1, 3)
+    d, n = distance_and_normal(np.ascontiguousarray(P), fish_m.reshape(-1, 3))
+    degenerate = d < 1e-6
+    n[degenerate] = np.array([0.0, 0.0, -1.0])
+    n = n.reshape(k, H, 3)
+    t = np.broadcast_to(travel[None], (k, H, 2))
+    along = np.einsum("ikj,ikj->ik", n[..., :2], t)
+    moving = np.linalg.norm(t, axis=2) > 0.5
+    turn = moving & (along < -np.cos(_TIE_BREAK_RAD))
+    if np.any(turn):
+        perp = np.stack([-t[..., 1], t[..., 0]], axis=-1)  # starboard of t in NED
+        side = np.einsum("ikj,ikj->ik", n[..., :2], perp)
+        sign = np.where(side < -1e-9, -1.0, 1.0)
+        turned = -np.cos(_TIE_BREAK_RAD) * t + np.sin(_TIE_BREAK_RAD) * sign[..., None] * perp
+        n[turn, :2] = turned[turn]
+        n[turn, 2] = 0.0
+    return n
+
+
+def net_normals(p_lin_m: FloatArray, cfg: PlannerConfig) -> FloatArray:
+    """(H, 2) unit horizontal normals from the pen centre to the plan points (north if at it)."""
+    rel = p_lin_m[:, :2] - np.asarray(cfg.pen_centre_m)[None]
+    r = np.linalg.norm(rel, axis=1)
+    out = np.tile(np.array([1.0, 0.0]), (len(rel), 1))
+    ok = r > 1e-6
+    out[ok] = rel[ok] / r[ok, None]
+    return out

@@ -1,0 +1,361 @@
+"""The fish-aware MPC: ``Planner.solve(state, fish, reference, now_s) -> PlanResult``.
+
+Each tick: check the inputs, compute standoffs and the slowdown, pick the fish that matter
+(``planner.fish.select_fish``), linearise every distance constraint around the previous plan
+(shifted to this tick) into a half-space, solve the sparse QP with OSQP (structure built once per
+fish-slot bucket, numbers updated with ``update()``, warm-started), repeat up to
+``max_scp_iterations`` times while the plan still moves (sequential convex programming), then
+verify the plan against the exact hard minimum of every fish. A plan that fails any step is
+replaced by ``planner.fallback.safe_command``; the result always says which status it had.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from fishaware.frames import FloatArray, Frame
+from fishaware.rig import VehicleBodyConfig
+from fishaware.types import FishForecast, IntArray, MissionReference, VehicleState, VelocityCommand
+from planner.config import PlannerConfig
+from planner.detour import shape_reference
+from planner.fallback import safe_command
+from planner.fish import check_forecast, select_fish, speed_scale, standoff_m
+from planner.linearise import fish_normals, net_normals, travel_directions
+from planner.model import NU, NX, pack_theta, planning_model
+from planner.qp import MPCQP
+
+#: Fish-slot buckets: the QP for k fish uses the smallest bucket >= k (each built once, lazily).
+SLOT_BUCKETS = (0, 4, 8, 16, 32, 64, 128, 256, 500)
+
+
+class PlanStatus(Enum):
+    """Outcome of one solve. Only OK sends the MPC's plan; every other status sends a fallback."""
+
+    OK = "ok"
+    INFEASIBLE = "infeasible"
+    NOT_CONVERGED = "not_converged"
+    OVER_BUDGET = "over_budget"
+    INVALID_INPUT = "invalid_input"
+    UNSAFE_PLAN = "unsafe_plan"
+
+
+@dataclass(frozen=True, slots=True)
+class PlanResult:
+    """What one planner tick decided.
+
+    Attributes:
+        status: PlanStatus.
+        command: the velocity command to send (world NED velocity + yaw rate); its ``reason``
+            is "mpc", "hold" or "back_away".
+        solve_time_s: wall time of the whole solve, s.
+        times_s: (H,) stage times, s.
+        path: (H, 4) planned ``north, east, down, yaw`` at ``times_s`` (m, rad); for a fallback
+            the motion the safe command gives.
+        velocity_m_s: (H, 3) planned velocities, world NED, m/s.
+        controls: (H, 4) planned accelerations ``u_0..u_{H-1}`` (zeros for a fallback).
+        min_clearance_bl: min over fish and stages of ``(distance - r_vehicle) / BL``; inf with
+            no fish. Never below the hard minimum for an OK plan.
+        min_hard_margin_m: min over fish and stages of ``distance - d_hard``, m (inf: no fish).
+        active_fish_ids: (k,) track ids of the fish given constraints.
+        speed_scale: the fish-aware slowdown factor used, 0..1.
+        scp_iterations: QPs solved this tick.
+        scp_converged: the last SCP step moved the plan less than ``scp_tolerance_m``.
+        qp_status: OSQP's status text of the last QP ("" if none ran).
+        max_soft_violation_m: largest planned shortfall from a soft standoff, m.
+        detail: one sentence on why a fallback was chosen ("" for OK).
+    """
+
+    status: PlanStatus
+    command: VelocityCommand
+    solve_time_s: float
+    times_s: FloatArray
+    path: FloatArray
+    velocity_m_s: FloatArray
+    controls: FloatArray
+    min_clearance_bl: float
+    min_hard_margin_m: float
+    active_fish_ids: IntArray
+    speed_scale: float
+    scp_iterations: int = 0
+    scp_converged: bool = False
+    qp_status: str = ""
+    max_soft_violation_m: float = 0.0
+    detail: str = ""
+    extras: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when the MPC's own plan is being sent."""
+        return self.status is PlanStatus.OK
+
+
+def _clearance(
+    path_m: FloatArray, fish: FishForecast | None, d_hard: FloatArray | None, r_m: float
+) -> tuple[float, float]:
+    if fish is None or d_hard is None or len(fish) == 0:
+        return float("inf"), float("inf")
+    dist = np.linalg.norm(fish.position_m - path_m[None, :, :3], axis=2)
+    clear = (dist - r_m) / fish.body_length_m[:, None]
+    return float(np.min(clear)), float(np.min(dist - d_hard[:, None]))
+
+
+class Planner:
+    """The stateful planner: keeps the previous plan for warm starts and linearisation.
+
+    Args:
+        cfg: planner settings.
+        body: vehicle size; ``hull_radius_m`` is the vehicle radius in every standoff.
+    """
+
+    def __init__(self, cfg: PlannerConfig, body: VehicleBodyConfig | None = None) -> None:
+        self.cfg = cfg
+        self.r_vehicle_m = (body or VehicleBodyConfig()).hull_radius_m
+        self.model = planning_model(cfg)
+        self._qps: dict[int, MPCQP] = {}
+        self._prev: tuple[FloatArray, FloatArray, FloatArray] | None = None  # times, X, U
+        self._u_prev = np.zeros(NU)
+        self.reach_speed_m_s = float(
+            np.hypot(cfg.max_speed_horizontal_m_s, cfg.max_speed_vertical_m_s)
+        )
+
+    def horizon_times(self, now_s: float) -> FloatArray:
+        """(H,) absolute times of the planned states x_1..x_H: ``now + dt * (1..H)``, s."""
+        steps = np.arange(1, self.cfg.horizon_steps + 1, dtype=np.float64)
+        return np.asarray(now_s + self.cfg.dt_s * steps, dtype=np.float64)
+
+    def reset(self) -> None:
+        """Forget the previous plan (after a mode change or a long pause)."""
+        self._prev = None
+        self._u_prev = np.zeros(NU)
+
+    def qp_for(self, n_fish: int) -> MPCQP:
+        """The QP with the smallest slot bucket that holds ``n_fish`` fish (built on first use)."""
+        slots = next((b for b in SLOT_BUCKETS if b >= n_fish), n_fish)
+        if slots not in self._qps:
+            self._qps[slots] = MPCQP(self.model, self.cfg, slots, self.r_vehicle_m)
+        return self._qps[slots]
+
+    def speed_scale(self, state: VehicleState, fish: FishForecast, now_s: float) -> float:
+        """The fish-aware slowdown to pass to ``MissionTracker.reference`` (1.0 on bad data)."""
+        if check_forecast(fish, fish.times_s) is not None or not _state_ok(state):
+            return 1.0
+        return speed_scale(
+            state.position_m, state.velocity_m_s, fish, now_s, self.cfg, self.r_vehicle_m
+        )
+
+    def solve(
+        self,
+        state: VehicleState,
+        fish: FishForecast,
+        reference: MissionReference,
+        now_s: float,
+    ) -> PlanResult:
+        """Plan one tick. Never raises on bad data: a bad input gives INVALID_INPUT + fallback."""
+        t_start = time.perf_counter()
+        cfg = self.cfg
+        times = self.horizon_times(now_s)
+        fish_err = check_forecast(fish, times)
+        good_fish = fish if fish_err is None else None
+        d_soft, d_hard = standoff_m(fish, cfg, self.r_vehicle_m) if good_fish else (None, None)
+        problem = fish_err or _reference_problem(reference, times) or _state_problem(state)
+        if problem is not None:
+            return self._fallback(
+                PlanStatus.INVALID_INPUT, problem, state, good_fish, d_hard, times, now_s, t_start
+            )
+        d_soft, d_hard = standoff_m(fish, cfg, self.r_vehicle_m)
+        x0 = np.concatenate(
+            [state.position_m, [state.yaw_rad], state.velocity_m_s, [state.yaw_rate_rad_s]]
+        )
+        scale = speed_scale(
+            state.position_m, state.velocity_m_s, fish, now_s, cfg, self.r_vehicle_m
+        )
+        sel, _ = select_fish(fish, state.position_m, now_s, d_soft, self.reach_speed_m_s, cfg)
+        qp = self.qp_for(len(sel))
+        yaw_ref = reference.yaw_rad + 2 * np.pi * np.round(
+            (x0[3] - reference.yaw_rad[0]) / (2 * np.pi)
+        )
+        F = fish.position_m[sel]
+        ds, dh = d_soft[sel], d_hard[sel]
+        travel = travel_directions(reference, x0[:3])
+        p_ref = shape_reference(reference.position_m, travel, x0[:3], F, ds)
+        theta = pack_theta(self._u_prev, p_ref, yaw_ref, reference.velocity_m_s)
+        self.last_theta = theta
+        q_track = self.model.q(theta)
+        X_lin, U_lin = self._initial_guess(times, x0)
+        cap = cfg.max_speed_horizontal_m_s * scale
+        converged = False
+        iters = 0
+        while True:
+            normals = fish_normals(X_lin[:, :3], F, travel)
+            qp.update(x0, q_track, cap, net_normals(X_lin[:, :3], cfg), normals, F, ds, dh)
+            qp.warm_start(qp.pack(X_lin, U_lin))
+            sol = qp.solve()
+            iters += 1
+            if not sol.solved:
+                break
+            step = float(np.max(np.abs(sol.X[:, :3] - X_lin[:, :3])))
+            X_lin, U_lin = sol.X, sol.U
+            converged = step < cfg.scp_tolerance_m
+            over = cfg.time_budget_s > 0 and time.perf_counter() - t_start > cfg.time_budget_s
+            if converged or over or iters >= cfg.max_scp_iterations:
+                break
+        elapsed = time.perf_counter() - t_start
+        if not sol.solved:
+            status = (
+                PlanStatus.INFEASIBLE
+                if "infeasible" in sol.status and "dual" not in sol.status
+                else PlanStatus.OVER_BUDGET
+                if "time limit" in sol.status
+                else PlanStatus.NOT_CONVERGED
+            )
+            return self._fallback(
+                status,
+                f"OSQP: {sol.status}",
+                state,
+                fish,
+                d_hard,
+                times,
+                now_s,
+                t_start,
+                iters,
+                sol.status,
+            )
+        if cfg.time_budget_s > 0 and elapsed > cfg.time_budget_s:
+            return self._fallback(
+                PlanStatus.OVER_BUDGET,
+                f"solve took {elapsed * 1e3:.1f} ms, budget {cfg.time_budget_s * 1e3:.1f} ms",
+                state,
+                fish,
+                d_hard,
+                times,
+                now_s,
+                t_start,
+                iters,
+                sol.status,
+            )
+        path = sol.X[:, :4]
+        min_bl, margin = _clearance(path, fish, d_hard, self.r_vehicle_m)
+        if margin < -cfg.verify_tolerance_m:
+            return self._fallback(
+                PlanStatus.UNSAFE_PLAN,
+                f"plan crosses a hard minimum by {-margin * 100:.1f} cm",
+                state,
+                fish,
+                d_hard,
+                times,
+                now_s,
+                t_start,
+                iters,
+                sol.status,
+            )
+        soft_short = 0.0
+        if len(fish):
+            dist = np.linalg.norm(fish.position_m - path[None, :, :3], axis=2)
+            soft_short = float(max(0.0, np.max(d_soft - dist)))
+        self._prev = (times, sol.X.copy(), sol.U.copy())
+        self._u_prev = sol.U[0].copy()
+        cmd = VelocityCommand(
+            now_s, Frame.WORLD_NED, sol.X[0, 4:7].copy(), float(sol.X[0, 7]), "mpc"
+        )
+        return PlanResult(
+            PlanStatus.OK,
+            cmd,
+            time.perf_counter() - t_start,
+            times,
+            path.copy(),
+            sol.X[:, 4:7].copy(),
+            sol.U.copy(),
+            min_bl,
+            margin,
+            fish.track_id[sel].copy(),
+            scale,
+            iters,
+            converged,
+            sol.status,
+            soft_short,
+        )
+
+    def _initial_guess(self, times: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The previous plan shifted to ``times``, or a constant-velocity rollout of ``x0``."""
+        H = self.cfg.horizon_steps
+        if self._prev is not None:
+            t_prev, X_prev, U_prev = self._prev
+            if times[0] - self.cfg.dt_s >= t_prev[0] - self.cfg.dt_s - 1e-9 and (
+                times[0] <= t_prev[-1]
+            ):
+                X = np.stack([np.interp(times, t_prev, X_prev[:, j]) for j in range(NX)], axis=1)
+                over = np.clip(times - t_prev[-1], 0.0, None)
+                X[:, :4] += over[:, None] * X_prev[-1, 4:8]
+                U = np.stack([np.interp(times, t_prev, U_prev[:, j]) for j in range(NU)], axis=1)
+                U[over > 0] = 0.0
+                return X, U
+        U = np.zeros((H, NU))
+        return self.model.rollout(x0, U), U
+
+    def _fallback(
+        self,
+        status: PlanStatus,
+        detail: str,
+        state: VehicleState,
+        fish: FishForecast | None,
+        d_hard: FloatArray | None,
+        times: FloatArray,
+        now_s: float,
+        t_start: float,
+        iters: int = 0,
+        qp_status: str = "",
+    ) -> PlanResult:
+        self.reset()
+        pos = state.position_m
+        cmd, _ = safe_command(pos, fish, d_hard, now_s, self.cfg, self.r_vehicle_m)
+        H = len(times)
+        if np.all(np.isfinite(pos)):
+            p = pos[None, :] + (times - now_s)[:, None] * cmd.velocity_m_s[None, :]
+        else:
+            p = np.full((H, 3), np.nan)
+        yaw = state.yaw_rad if np.isfinite(state.yaw_rad) else 0.0
+        path = np.concatenate([p, np.full((H, 1), yaw)], axis=1)
+        min_bl, margin = _clearance(path, fish, d_hard, self.r_vehicle_m)
+        return PlanResult(
+            status,
+            cmd,
+            time.perf_counter() - t_start,
+            times,
+            path,
+            np.repeat(cmd.velocity_m_s[None], H, axis=0),
+            np.zeros((H, NU)),
+            min_bl,
+            margin,
+            np.zeros(0, np.int64),
+            1.0,
+            iters,
+            False,
+            qp_status,
+            0.0,
+            detail,
+        )
+
+
+def _state_ok(state: VehicleState) -> bool:
+    return _state_problem(state) is None
+
+
+def _state_problem(state: VehicleState) -> str | None:
+    if not np.all(np.isfinite(state.position_m)) or not np.isfinite(state.yaw_rad):
+        return "VehicleState.pose: expected a finite position and heading, found NaN or inf"
+    if not state.position_valid:
+        return "VehicleState.position_valid: expected a horizontal position estimate, found none"
+    return None
+
+
+def _reference_problem(reference: MissionReference, times: FloatArray) -> str | None:
+    if len(reference.times_s) != len(times) or not np.allclose(reference.times_s, times, atol=1e-6):
+        return (
+            f"MissionReference.times_s: expected the planner's {len(times)} stage times "
+            f"starting {times[0]:.3f} s, found {len(reference.times_s)}"
+        )
+    return None

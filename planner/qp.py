@@ -1,0 +1,302 @@
+"""One horizon's convexified MPC problem as a sparse OSQP QP: structure built once, numbers updated.
+
+Variables ``z = [x_1..x_H (8H), u_0..u_{H-1} (4H), s_fish (n_slots * H), s_net (H), s_depth (H)]``.
+Rows, in order:
+
+====================  =======================================================  ===========
+block                 row                                                      changes
+====================  =======================================================  ===========
+dynamics (8H)         ``x_{k+1} - A x_k - B u_k = 0`` (``= A x_0`` at k = 0)     bounds
+horizontal speed (4H)  ``|c_j . v_xy| <= b`` for 4 directions (an octagon)      bounds
+vertical / yaw rate   ``|v_down| <= v_max``, ``|yaw_rate| <= r_max``            no
+acceleration (4H)     ``|u| <= a_max`` per axis                                 no
+depth (2H)            ``down + s_depth >= min``, ``down - s_depth <= max``      no
+net (H)               ``n_k . (p_xy - c) - s_net <= R - margin - r_vehicle``    values
+fish soft (slots*H)   ``n_ik . (p_k - f_ik) + s_ik >= d_soft_ik``               values
+fish hard (slots*H)   ``n_ik . (p_k - f_ik) >= d_hard_i``                       values
+slack (slots*H + 2H)  ``s >= 0``                                                no
+====================  =======================================================  ===========
+
+``n`` are unit normals from the linearisation point; the fish half-spaces are conservative (a
+point in one is outside the ball), the net half-space is the tangent of a convex set. Unused
+fish slots keep their entries in the sparsity pattern with value 0 and open bounds, so one
+structure serves every fish count up to ``n_slots``. OSQP (1.x) takes ``Ax`` in the CSC order of
+the matrix given at setup; ``_order`` maps our entry list to that order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from fishaware.frames import FloatArray
+from planner.config import PlannerConfig
+from planner.model import NU, NX, PlanningModel
+
+_DIRS = np.array([[np.cos(a), np.sin(a)] for a in np.arange(4) * np.pi / 4])
+#: Inscribed octagon: |c_j . v| <= v_max cos(22.5 deg) keeps every vertex inside the circle.
+OCTAGON_FACTOR = float(np.cos(np.pi / 8))
+INF = np.inf
+
+
+@dataclass(frozen=True, slots=True)
+class QPSolution:
+    """What one OSQP solve gave.
+
+    Attributes:
+        status: OSQP status name (e.g. "solved", "primal infeasible").
+        solved: True only for OSQP_SOLVED.
+        X: (H, 8) states x_1..x_H.
+        U: (H, 4) controls u_0..u_{H-1}.
+        s_fish: (n_slots, H) fish slacks, m.
+        iterations: ADMM iterations.
+        run_time_s: OSQP's own run time, s.
+        z: the whole primal vector (for warm starts).
+    """
+
+    status: str
+    solved: bool
+    X: FloatArray
+    U: FloatArray
+    s_fish: FloatArray
+    iterations: int
+    run_time_s: float
+    z: FloatArray
+
+
+class MPCQP:
+    """The sparse QP of one horizon with room for ``n_slots`` fish."""
+
+    def __init__(self, model: PlanningModel, cfg: PlannerConfig, n_slots: int, r_vehicle_m: float):
+        H = cfg.horizon_steps
+        self.cfg, self.model, self.H, self.n_slots = cfg, model, H, n_slots
+        self.r_vehicle_m = r_vehicle_m
+        self.off_u = NX * H
+        self.off_s = (NX + NU) * H
+        self.off_net = self.off_s + n_slots * H
+        self.off_dep = self.off_net + H
+        self.n = self.off_dep + H
+        rows: list[int] = []
+        cols: list[int] = []
+        vals: list[float] = []
+        lo: list[float] = []
+        hi: list[float] = []
+        row = 0
+
+        def add(r: int, c: int, v: float) -> int:
+            rows.append(r)
+            cols.append(c)
+            vals.append(v)
+            return len(vals) - 1
+
+        def xi(k: int, j: int) -> int:  # state x_{k+1}, component j
+            return NX * k + j
+
+        def ui(k: int, j: int) -> int:
+            return self.off_u + NU * k + j
+
+        A, B = model.A, model.B
+        # dynamics
+        for k in range(H):
+            for j in range(NX):
+                add(row, xi(k, j), 1.0)
+                if k > 0:
+                    for c in np.flatnonzero(A[j]):
+                        add(row, xi(k - 1, int(c)), -float(A[j, c]))
+                for c in np.flatnonzero(B[j]):
+                    add(row, ui(k, int(c)), -float(B[j, c]))
+                lo.append(0.0)
+                hi.append(0.0)
+                row += 1
+        self._rows_speed = row
+        for k in range(H):
+            for d in _DIRS:
+                for j in range(2):
+                    if abs(d[j]) > 1e-12:
+                        add(row, xi(k, 4 + j), float(d[j]))
+                lo.append(-1.0)
+                hi.append(1.0)
+                row += 1
+        vz, rmax = cfg.max_speed_vertical_m_s, np.deg2rad(cfg.max_yaw_rate_deg_s)
+        for k in range(H):
+            for j, lim in ((6, vz), (7, rmax)):
+                add(row, xi(k, j), 1.0)
+                lo.append(-lim)
+                hi.append(lim)
+                row += 1
+        amax = (
+            cfg.max_accel_horizontal_m_s2,
+            cfg.max_accel_horizontal_m_s2,
+            cfg.max_accel_vertical_m_s2,
+            np.deg2rad(cfg.max_yaw_accel_deg_s2),
+        )
+        for k in range(H):
+            for j in range(NU):
+                add(row, ui(k, j), 1.0)
+                lo.append(-amax[j])
+                hi.append(amax[j])
+                row += 1
+        for k in range(H):
+            add(row, xi(k, 2), 1.0)
+            add(row, self.off_dep + k, 1.0)
+            lo.append(cfg.min_depth_m)
+            hi.append(INF)
+            row += 1
+            add(row, xi(k, 2), 1.0)
+            add(row, self.off_dep + k, -1.0)
+            lo.append(-INF)
+            hi.append(cfg.max_depth_m)
+            row += 1
+        self._rows_net = row
+        self._net_idx = np.empty((H, 2), dtype=np.int64)
+        for k in range(H):
+            for j in range(2):
+                self._net_idx[k, j] = add(row, xi(k, j), 1.0)
+            add(row, self.off_net + k, -1.0)
+            lo.append(-INF)
+            hi.append(INF)
+            row += 1
+        self._rows_soft = row
+        self._soft_idx = np.empty((n_slots, H, 3), dtype=np.int64)
+        for i in range(n_slots):
+            for k in range(H):
+                for j in range(3):
+                    self._soft_idx[i, k, j] = add(row, xi(k, j), 1.0)
+                add(row, self.off_s + i * H + k, 1.0)
+                lo.append(-INF)
+                hi.append(INF)
+                row += 1
+        self._rows_hard = row
+        self._hard_idx = np.empty((n_slots, H, 3), dtype=np.int64)
+        for i in range(n_slots):
+            for k in range(H):
+                for j in range(3):
+                    self._hard_idx[i, k, j] = add(row, xi(k, j), 1.0)
+                lo.append(-INF)
+                hi.append(INF)
+                row += 1
+        for col in range(self.off_s, self.n):
+            add(row, col, 1.0)
+            lo.append(0.0)
+            hi.append(INF)
+            row += 1
+        self.m = row
+        self._vals = np.asarray(vals, dtype=float)
+        self._l0 = np.asarray(lo, dtype=float)
+        self._u0 = np.asarray(hi, dtype=float)
+        ids = sp.coo_matrix(
+            (np.arange(1, len(vals) + 1, dtype=float), (rows, cols)), shape=(self.m, self.n)
+        ).tocsc()
+        ids.sort_indices()
+        self._order = ids.data.astype(np.int64) - 1
+        A_csc = sp.csc_matrix((self._vals[self._order], ids.indices, ids.indptr), (self.m, self.n))
+
+        n_slack = self.n - self.off_s
+        P_slack = sp.identity(n_slack, format="csc") * (2.0 * cfg.slack_quadratic_weight)
+        self._P = sp.block_diag([model.P, P_slack], format="csc")
+        self._q_slack = np.full(n_slack, cfg.slack_linear_weight)
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            sp.triu(self._P, format="csc"),
+            np.zeros(self.n),
+            A_csc,
+            self._l0,
+            self._u0,
+            eps_abs=cfg.osqp_eps_abs,
+            eps_rel=cfg.osqp_eps_rel,
+            max_iter=cfg.osqp_max_iter,
+            polishing=cfg.osqp_polish,
+            warm_starting=True,
+            verbose=False,
+            time_limit=cfg.time_budget_s if cfg.time_budget_s > 0 else 1e10,
+        )
+
+    def update(
+        self,
+        x0: FloatArray,
+        q_track: FloatArray,
+        speed_cap_m_s: float,
+        net_normal: FloatArray,
+        fish_normal: FloatArray,
+        fish_pos_m: FloatArray,
+        d_soft_m: FloatArray,
+        d_hard_m: FloatArray,
+    ) -> None:
+        """Write this tick's numbers into the QP.
+
+        Args:
+            x0: (8,) current state.
+            q_track: (12H,) tracking cost linear term.
+            speed_cap_m_s: horizontal speed limit this tick (after the slowdown), m/s.
+            net_normal: (H, 2) unit horizontal normals from the pen centre.
+            fish_normal: (k, H, 3) unit normals from each fish to the linearisation point,
+                ``k <= n_slots``; slots beyond ``k`` are switched off.
+            fish_pos_m: (k, H, 3) predicted fish positions, world NED, m.
+            d_soft_m: (k, H) soft standoff distances, m.
+            d_hard_m: (k,) hard minimum distances, m.
+        """
+        H, k_fish = self.H, len(fish_normal)
+        if k_fish > self.n_slots:
+            raise ValueError(f"MPCQP.update: {k_fish} fish for {self.n_slots} slots")
+        vals = self._vals.copy()
+        lo = self._l0.copy()
+        hi = self._u0.copy()
+        ax0 = self.model.A @ x0
+        lo[:NX] = ax0
+        hi[:NX] = ax0
+        b = speed_cap_m_s * OCTAGON_FACTOR
+        sl = slice(self._rows_speed, self._rows_speed + 4 * H)
+        lo[sl] = -b
+        hi[sl] = b
+        vals[self._net_idx] = net_normal
+        c = np.asarray(self.cfg.pen_centre_m)
+        r_eff = self.cfg.pen_radius_m - self.cfg.net_margin_m - self.r_vehicle_m
+        hi[self._rows_net : self._rows_net + H] = r_eff + net_normal @ c
+        vals[self._soft_idx] = 0.0
+        vals[self._hard_idx] = 0.0
+        if k_fish:
+            vals[self._soft_idx[:k_fish]] = fish_normal
+            vals[self._hard_idx[:k_fish]] = fish_normal
+            nf = np.einsum("ikj,ikj->ik", fish_normal, fish_pos_m)
+            s0 = self._rows_soft
+            lo[s0 : s0 + k_fish * H] = (d_soft_m + nf).ravel()
+            h0 = self._rows_hard
+            lo[h0 : h0 + k_fish * H] = (d_hard_m[:, None] + nf).ravel()
+        q = np.concatenate([q_track, self._q_slack])
+        self._solver.update(q=q, l=lo, u=hi, Ax=vals[self._order])
+
+    def warm_start(self, z: FloatArray) -> None:
+        """Primal warm start (the previous plan, shifted to this tick)."""
+        self._solver.warm_start(x=z)
+
+    def pack(self, X: FloatArray, U: FloatArray) -> FloatArray:
+        """A primal vector from states (H, 8) and controls (H, 4), slacks zero."""
+        z = np.zeros(self.n)
+        z[: self.off_u] = np.ravel(X)
+        z[self.off_u : self.off_s] = np.ravel(U)
+        return z
+
+    def solve(self) -> QPSolution:
+        """Run OSQP on the current numbers."""
+        res: Any = self._solver.solve(raise_error=False)
+        status_val = res.info.status_val
+        solved = status_val == osqp.SolverStatus.OSQP_SOLVED
+        H = self.H
+        z = np.asarray(res.x, dtype=float)
+        if not np.all(np.isfinite(z)):
+            solved = False
+            z = np.zeros(self.n)
+        return QPSolution(
+            status=str(res.info.status),
+            solved=bool(solved),
+            X=z[: self.off_u].reshape(H, NX),
+            U=z[self.off_u : self.off_s].reshape(H, NU),
+            s_fish=z[self.off_s : self.off_net].reshape(self.n_slots, H),
+            iterations=int(res.info.iter),
+            run_time_s=float(res.info.run_time),
+            z=z,
+        )
