@@ -13,14 +13,21 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from fishaware.frames import R_ENU_NED, R_FLU_FRD, FloatArray, ned_to_enu
-from fishaware.pose import matrix_to_quat
-from fishaware.types import FishObservations, FishTracks, VehicleState, VelocityCommand
+from fishaware.frames import R_ENU_NED, R_FLU_FRD, FloatArray, Frame, enu_to_ned, ned_to_enu
+from fishaware.pose import Pose, matrix_to_quat, quat_to_matrix
+from fishaware.types import (
+    FishObservations,
+    FishTracks,
+    VehicleState,
+    VelocityCommand,
+)
 
 WORLD_FRAME = "odom"
 BODY_FRAME = "base_link"
 CAMERA_FRAME = "camera_left_optical_frame"
+CAMERA_RIGHT_FRAME = "camera_right_optical_frame"
 
 # PointCloud2 layout of the fish cloud: (name, offset, datatype); FLOAT32 = 7, UINT32 = 6.
 FISH_CLOUD_FIELDS: tuple[tuple[str, int, int], ...] = (
@@ -33,12 +40,14 @@ FISH_CLOUD_FIELDS: tuple[tuple[str, int, int], ...] = (
     ("id", 24, 6),
     ("body_length", 28, 7),
     ("sigma", 32, 7),
+    ("sigma_v", 36, 7),
+    ("status", 40, 6),
 )
-FISH_CLOUD_POINT_STEP = 36
+FISH_CLOUD_POINT_STEP = 44
 FISH_CLOUD_DTYPE = np.dtype(
     {
         "names": [f[0] for f in FISH_CLOUD_FIELDS],
-        "formats": ["<f4"] * 6 + ["<u4", "<f4", "<f4"],
+        "formats": ["<f4"] * 6 + ["<u4", "<f4", "<f4", "<f4", "<u4"],
         "offsets": [f[1] for f in FISH_CLOUD_FIELDS],
         "itemsize": FISH_CLOUD_POINT_STEP,
     }
@@ -115,8 +124,21 @@ def twist_stamped(cmd: VelocityCommand, yaw_rad: float) -> dict[str, Any]:
     }
 
 
+def _largest_sigma(cov: FloatArray) -> FloatArray:
+    """The square root of the largest eigenvalue of each (n, 3, 3) covariance, m."""
+    if len(cov) == 0:
+        return np.zeros(0)
+    lam = np.linalg.eigvalsh(0.5 * (cov + np.swapaxes(cov, -1, -2)))[:, -1]
+    return np.sqrt(np.maximum(lam, 0.0))
+
+
 def fish_cloud_array(tracks: FishTracks) -> np.ndarray[Any, np.dtype[np.void]]:
-    """Structured array with the fish cloud's fields, positions and velocities in ENU."""
+    """Structured array with the fish cloud's fields, positions and velocities in ENU.
+
+    ``sigma`` is the 1-sigma position uncertainty along its worst axis (sqrt of the largest
+    eigenvalue of the position covariance, m: what the planner's standoff adds), ``sigma_v`` the
+    same for velocity (m/s), ``status`` the ``TrackStatus`` value.
+    """
     arr = np.zeros(len(tracks), dtype=FISH_CLOUD_DTYPE)
     p = ned_to_enu(tracks.position_m)
     v = ned_to_enu(tracks.velocity_m_s)
@@ -125,9 +147,61 @@ def fish_cloud_array(tracks: FishTracks) -> np.ndarray[Any, np.dtype[np.void]]:
         arr["v" + name] = v[:, i]
     arr["id"] = tracks.track_id.astype(np.uint32)
     arr["body_length"] = tracks.body_length_m
-    # sigma: 1-sigma horizontal-equivalent position uncertainty, sqrt(trace(P_pos) / 3), m.
-    arr["sigma"] = np.sqrt(np.trace(tracks.cov[:, :3, :3], axis1=1, axis2=2) / 3.0)
+    arr["sigma"] = _largest_sigma(tracks.cov[:, :3, :3])
+    arr["sigma_v"] = _largest_sigma(tracks.cov[:, 3:, 3:])
+    arr["status"] = tracks.status.astype(np.uint32)
     return arr
+
+
+def tracks_from_fish_cloud(msg: Any, accel_noise_m_s2: float = 0.5) -> FishTracks:
+    """FishTracks (world NED) back from a fish cloud (dict or sensor_msgs/PointCloud2).
+
+    The cloud carries one sigma for position and one for velocity, so the covariance comes
+    back isotropic (``sigma^2 I``, ``sigma_v^2 I``): for the planner, whose standoff uses the
+    largest eigenvalue, that is the same number. ``time_since_seen_s`` is not carried (zero).
+
+    Raises:
+        ValueError: the cloud's layout is not the fish cloud's, naming the field.
+    """
+    arr = _cloud_array(msg, FISH_CLOUD_DTYPE, "fish cloud")
+    n = len(arr)
+    cov = np.zeros((n, 6, 6))
+    cov[:, :3, :3] = np.eye(3) * (arr["sigma"].astype(float) ** 2)[:, None, None]
+    cov[:, 3:, 3:] = np.eye(3) * (arr["sigma_v"].astype(float) ** 2)[:, None, None]
+    p = np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(float)
+    v = np.stack([arr["vx"], arr["vy"], arr["vz"]], axis=1).astype(float)
+    return FishTracks(
+        stamp_to_s(_get(_get(msg, "header"), "stamp")),
+        Frame.WORLD_NED,
+        arr["id"].astype(np.int64),
+        enu_to_ned(p.reshape(-1, 3)),
+        enu_to_ned(v.reshape(-1, 3)),
+        cov,
+        arr["body_length"].astype(float),
+        np.zeros(n),
+        arr["status"].astype(np.int64),
+        np.zeros(n),
+        accel_noise_m_s2,
+    )
+
+
+def _get(msg: Any, name: str) -> Any:
+    return msg[name] if isinstance(msg, dict) else getattr(msg, name)
+
+
+def _cloud_array(msg: Any, dtype: np.dtype[Any], what: str) -> NDArray[np.void]:
+    fields = _get(msg, "fields")
+    names = [_get(f, "name") for f in fields]
+    if names != list(dtype.names or ()):
+        raise ValueError(f"{what}: expected fields {list(dtype.names or ())}, found {names}")
+    step = int(_get(msg, "point_step"))
+    if step != dtype.itemsize or bool(_get(msg, "is_bigendian")):
+        raise ValueError(
+            f"{what}: expected little-endian point_step {dtype.itemsize}, found {step}"
+        )
+    data = _get(msg, "data")
+    raw = data.tobytes() if hasattr(data, "tobytes") else bytes(data)
+    return np.frombuffer(raw, dtype=dtype)
 
 
 def fish_cloud(tracks: FishTracks) -> dict[str, Any]:
@@ -148,28 +222,86 @@ def fish_cloud(tracks: FishTracks) -> dict[str, Any]:
     }
 
 
+# Observation cloud: the fins of one stereo frame with everything the tracker uses.
+OBSERVATION_CLOUD_FIELDS: tuple[tuple[str, int, int], ...] = (
+    ("x", 0, 7),
+    ("y", 4, 7),
+    ("z", 8, 7),
+    ("id", 12, 6),
+    ("sigma", 16, 7),
+    ("body_length", 20, 7),
+    ("body_length_sigma", 24, 7),
+    ("cov_xx", 28, 8),
+    ("cov_xy", 36, 8),
+    ("cov_xz", 44, 8),
+    ("cov_yy", 52, 8),
+    ("cov_yz", 60, 8),
+    ("cov_zz", 68, 8),
+)
+OBSERVATION_CLOUD_POINT_STEP = 76
+OBSERVATION_CLOUD_DTYPE = np.dtype(
+    {
+        "names": [f[0] for f in OBSERVATION_CLOUD_FIELDS],
+        "formats": ["<f4", "<f4", "<f4", "<i4", "<f4", "<f4", "<f4"] + ["<f8"] * 6,
+        "offsets": [f[1] for f in OBSERVATION_CLOUD_FIELDS],
+        "itemsize": OBSERVATION_CLOUD_POINT_STEP,
+    }
+)
+_COV_INDEX = (("xx", 0, 0), ("xy", 0, 1), ("xz", 0, 2), ("yy", 1, 1), ("yz", 1, 2), ("zz", 2, 2))
+
+
 def observation_cloud(obs: FishObservations) -> dict[str, Any]:
-    """sensor_msgs/PointCloud2 (x, y, z, id, sigma) of one frame's fins, camera optical frame."""
-    dtype = np.dtype({"names": ["x", "y", "z", "id", "sigma"],
-                      "formats": ["<f4", "<f4", "<f4", "<u4", "<f4"],
-                      "offsets": [0, 4, 8, 12, 16], "itemsize": 20})  # fmt: skip
-    arr = np.zeros(len(obs), dtype=dtype)
+    """sensor_msgs/PointCloud2 of one frame's fins in the left camera's optical frame.
+
+    Fields: x y z (float32, m), id (int32, the 2D track id, -1 none), sigma (float32, m,
+    sqrt of the largest covariance eigenvalue), body_length, body_length_sigma (float32, m,
+    NaN where none) and the six covariance entries cov_xx .. cov_zz (float64, m^2), so that a
+    tracker in another process gets the full measurement.
+    """
+    arr = np.zeros(len(obs), dtype=OBSERVATION_CLOUD_DTYPE)
     for i, name in enumerate(("x", "y", "z")):
         arr[name] = obs.position_m[:, i]
-    arr["id"] = np.maximum(obs.track_id, 0).astype(np.uint32)
-    arr["sigma"] = np.sqrt(np.trace(obs.cov_m2, axis1=1, axis2=2) / 3.0)
-    fields = [("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("id", 12, 6), ("sigma", 16, 7)]
+    arr["id"] = obs.track_id.astype(np.int32)
+    arr["sigma"] = _largest_sigma(obs.cov_m2)
+    arr["body_length"] = obs.body_length_m
+    arr["body_length_sigma"] = obs.body_length_sigma_m
+    for name, r, c in _COV_INDEX:
+        arr["cov_" + name] = obs.cov_m2[:, r, c]
     return {
         "header": header(obs.stamp_s, CAMERA_FRAME),
         "height": 1,
         "width": len(arr),
-        "fields": [{"name": n, "offset": o, "datatype": d, "count": 1} for n, o, d in fields],
+        "fields": [
+            {"name": n, "offset": o, "datatype": d, "count": 1}
+            for n, o, d in OBSERVATION_CLOUD_FIELDS
+        ],
         "is_bigendian": False,
-        "point_step": 20,
-        "row_step": 20 * len(arr),
+        "point_step": OBSERVATION_CLOUD_POINT_STEP,
+        "row_step": OBSERVATION_CLOUD_POINT_STEP * len(arr),
         "data": arr.tobytes(),
-        "is_dense": True,
+        "is_dense": bool(np.isfinite(obs.position_m).all()),
     }
+
+
+def observations_from_cloud(msg: Any) -> FishObservations:
+    """FishObservations back from ``observation_cloud`` (dict or sensor_msgs/PointCloud2)."""
+    frame_id = _get(_get(msg, "header"), "frame_id")
+    if frame_id != CAMERA_FRAME:
+        raise ValueError(f"observation cloud: expected frame_id {CAMERA_FRAME}, found {frame_id}")
+    arr = _cloud_array(msg, OBSERVATION_CLOUD_DTYPE, "observation cloud")
+    n = len(arr)
+    cov = np.zeros((n, 3, 3))
+    for name, r, c in _COV_INDEX:
+        cov[:, r, c] = cov[:, c, r] = arr["cov_" + name]
+    return FishObservations(
+        stamp_to_s(_get(_get(msg, "header"), "stamp")),
+        Frame.CAM_LEFT_OPTICAL,
+        np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(float).reshape(-1, 3),
+        cov,
+        arr["id"].astype(np.int64),
+        arr["body_length"].astype(float),
+        arr["body_length_sigma"].astype(float),
+    )
 
 
 def fish_markers(tracks: FishTracks, standoff_body_lengths: float) -> dict[str, Any]:
@@ -253,3 +385,133 @@ def path(stamp_s: float, positions_ned_m: FloatArray, yaw_ned_rad: FloatArray) -
             }
         )
     return {"header": header(stamp_s, WORLD_FRAME), "poses": poses}
+
+
+def vehicle_state_from_odometry(msg: Any, armed: bool = True, mode: str = "GUIDED") -> VehicleState:
+    """VehicleState (NED/FRD) back from ``odometry`` (dict or nav_msgs/Odometry).
+
+    ``position_valid`` follows the pose covariance (``odometry`` writes a huge variance when the
+    autopilot has no horizontal position). Arming and mode are not in Odometry: the bridge
+    publishes them in its diagnostics; here they are arguments.
+    """
+    hdr = _get(msg, "header")
+    if _get(hdr, "frame_id") != WORLD_FRAME or _get(msg, "child_frame_id") != BODY_FRAME:
+        raise ValueError(
+            f"odometry: expected frames {WORLD_FRAME}/{BODY_FRAME}, found "
+            f"{_get(hdr, 'frame_id')}/{_get(msg, 'child_frame_id')}"
+        )
+    t = stamp_to_s(_get(hdr, "stamp"))
+    pose = _get(_get(msg, "pose"), "pose")
+    pos, q = _get(pose, "position"), _get(pose, "orientation")
+    p_enu = np.array([_get(pos, "x"), _get(pos, "y"), _get(pos, "z")], dtype=float)
+    q_wxyz = np.array([_get(q, "w"), _get(q, "x"), _get(q, "y"), _get(q, "z")], dtype=float)
+    R_ned_frd = R_ENU_NED.T @ quat_to_matrix(q_wxyz) @ R_FLU_FRD.T
+    cov = np.asarray(_get(_get(msg, "pose"), "covariance"), dtype=float)
+    twist = _get(_get(msg, "twist"), "twist")
+    lin, ang = _get(twist, "linear"), _get(twist, "angular")
+    v_flu = np.array([_get(lin, "x"), _get(lin, "y"), _get(lin, "z")], dtype=float)
+    v_ned = R_ned_frd @ (R_FLU_FRD @ v_flu)
+    return VehicleState(
+        t,
+        Pose(R_ned_frd, enu_to_ned(p_enu), Frame.WORLD_NED, Frame.BODY_FRD),
+        v_ned,
+        -float(_get(ang, "z")),
+        armed,
+        mode,
+        bool(cov[0] < 1e3),
+        attitude_stamp_s=t,
+        position_stamp_s=t,
+        depth_stamp_s=t,
+        heartbeat_stamp_s=t,
+    )
+
+
+def velocity_command_from_twist(msg: Any, reason: str = "ros") -> VelocityCommand:
+    """VelocityCommand (body FRD) back from ``twist_stamped`` (dict or TwistStamped)."""
+    hdr = _get(msg, "header")
+    if _get(hdr, "frame_id") != BODY_FRAME:
+        raise ValueError(f"twist: expected frame_id {BODY_FRAME}, found {_get(hdr, 'frame_id')}")
+    tw = _get(msg, "twist")
+    lin, ang = _get(tw, "linear"), _get(tw, "angular")
+    v_flu = np.array([_get(lin, "x"), _get(lin, "y"), _get(lin, "z")], dtype=float)
+    return VelocityCommand(
+        stamp_to_s(_get(hdr, "stamp")),
+        Frame.BODY_FRD,
+        R_FLU_FRD @ v_flu,
+        -float(_get(ang, "z")),
+        reason,
+    )
+
+
+def image(stamp_s: float, frame_id: str, array: NDArray[np.uint8]) -> dict[str, Any]:
+    """sensor_msgs/Image (``bgr8`` for (H, W, 3), ``mono8`` for (H, W)); data as bytes."""
+    if array.dtype != np.uint8 or array.ndim not in (2, 3):
+        raise ValueError(
+            f"image: expected uint8 (H, W) or (H, W, 3), found {array.dtype} {array.shape}"
+        )
+    h, w = array.shape[:2]
+    ch = 1 if array.ndim == 2 else array.shape[2]
+    if ch not in (1, 3):
+        raise ValueError(f"image: expected 1 or 3 channels, found {ch}")
+    return {
+        "header": header(stamp_s, frame_id),
+        "height": h,
+        "width": w,
+        "encoding": "mono8" if ch == 1 else "bgr8",
+        "is_bigendian": 0,
+        "step": w * ch,
+        # bytes, not the array: rclpy copies a numpy array element by element (~0.7 s at 1080p).
+        "data": np.ascontiguousarray(array).tobytes(),
+    }
+
+
+def image_array(msg: Any) -> NDArray[np.uint8]:
+    """(H, W, 3) bgr8 or (H, W) mono8 array of a sensor_msgs/Image (dict or message)."""
+    enc = _get(msg, "encoding")
+    ch = {"bgr8": 3, "rgb8": 3, "mono8": 1}.get(enc)
+    if ch is None:
+        raise ValueError(f"image: expected encoding bgr8, rgb8 or mono8, found {enc!r}")
+    h, w, step = int(_get(msg, "height")), int(_get(msg, "width")), int(_get(msg, "step"))
+    data = _get(msg, "data")
+    buf = np.frombuffer(
+        data if isinstance(data, bytes | memoryview) else memoryview(data), np.uint8
+    )
+    if len(buf) < h * step:
+        raise ValueError(f"image: expected {h * step} bytes, found {len(buf)}")
+    arr = buf[: h * step].reshape(h, step)[:, : w * ch]
+    out = arr.reshape(h, w) if ch == 1 else arr.reshape(h, w, 3)
+    if enc == "rgb8":
+        out = out[:, :, ::-1]
+    return np.ascontiguousarray(out)
+
+
+def camera_info(
+    stamp_s: float,
+    frame_id: str,
+    width_px: int,
+    height_px: int,
+    K: FloatArray,
+    D: FloatArray,
+    R_rect: FloatArray,
+    P: FloatArray,
+) -> dict[str, Any]:
+    """sensor_msgs/CameraInfo (plumb_bob / rational_polynomial from the number of D terms)."""
+    d = [float(v) for v in np.asarray(D, dtype=float).reshape(-1)]
+    return {
+        "header": header(stamp_s, frame_id),
+        "height": int(height_px),
+        "width": int(width_px),
+        "distortion_model": "plumb_bob" if len(d) <= 5 else "rational_polynomial",
+        "d": d,
+        "k": [float(v) for v in np.asarray(K, dtype=float).reshape(-1)],
+        "r": [float(v) for v in np.asarray(R_rect, dtype=float).reshape(-1)],
+        "p": [float(v) for v in np.asarray(P, dtype=float).reshape(-1)],
+        "binning_x": 0,
+        "binning_y": 0,
+        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+    }
+
+
+def status_value(level: int) -> int:
+    """Clamp a diagnostic level to diagnostic_msgs/DiagnosticStatus OK..STALE (0..3)."""
+    return int(min(max(level, 0), 3))
