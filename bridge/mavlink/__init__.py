@@ -1,0 +1,1 @@
+"""MAVLink link to ArduSub."""

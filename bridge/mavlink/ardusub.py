@@ -1,0 +1,535 @@
+"""``ArduSubLink``: the bridge's MAVLink link to an ArduSub vehicle (or its simulator, or a log).
+
+The link acts as the GCS (sysid 255): a 1 Hz HEARTBEAT and a 10 Hz MANUAL_CONTROL keep-alive
+from a sender thread, telemetry decoded on a receiver thread into ``TelemetryState``, arm/disarm
+and mode changes confirmed by COMMAND_ACK and by the next heartbeat. Velocity goes out as GUIDED
+setpoints or ALT_HOLD sticks depending on the vehicle's mode (``shared/ARDUSUB.md``). Nothing but
+heartbeats is sent unless the autopilot was heard within ``link_timeout_s``. A URL ending in
+``.tlog`` replays a recording through the same receive path, read-only, on the log's clock.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
+
+from pymavlink import mavutil
+
+from bridge.mavlink.config import MavlinkConfig
+from bridge.mavlink.link import CommandPath, LinkError, LinkStatus
+from bridge.mavlink.signing import load_signing_key
+from bridge.mavlink.sticks import NEUTRAL, velocity_to_sticks
+from bridge.mavlink.telemetry import MODE_NUMBERS, TelemetryState
+from bridge.mavlink.tlog import TlogWriter
+from fishaware.frames import Frame
+from fishaware.types import VehicleState, VelocityCommand
+
+mav = mavutil.mavlink
+log = logging.getLogger("fishaware.mavlink")
+
+MASK_VELOCITY_YAW_RATE = 0x05C7
+"""type_mask: use vx, vy, vz and yaw_rate; ignore position, acceleration and yaw."""
+FRAME_LOCAL_NED = 1
+TELEMETRY_IDS = {"SYS_STATUS": 1, "ATTITUDE": 30, "LOCAL_POSITION_NED": 32,
+                 "GLOBAL_POSITION_INT": 33, "VFR_HUD": 74}  # fmt: skip
+_STICK_MODES = frozenset({"ALT_HOLD", "STABILIZE", "MANUAL", "POSHOLD"})
+_RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
+            4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}  # fmt: skip
+
+
+def open_connection(url: str, cfg: MavlinkConfig, key: bytes | None) -> Any:
+    """A pymavlink connection for ``url`` with our GCS identity (and signing, if a key)."""
+    kwargs: dict[str, Any] = {"source_system": cfg.gcs_sysid, "source_component": cfg.gcs_compid}
+    if url.startswith("tcp:"):
+        kwargs["retries"] = 0
+    conn = mavutil.mavlink_connection(url, **kwargs)
+    if key is not None:
+        conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
+    return conn
+
+
+class ArduSubLink:
+    """A ``VehicleLink`` to ArduSub over pymavlink.
+
+    Args:
+        url: pymavlink URL (``udpin:``, ``udpout:``, ``tcp:``, serial device, or a ``.tlog``).
+        config: identity, timings, command path and stick mapping.
+        tlog_path: record every packet in and out here (appends across reconnections).
+        clock: monotonic clock for stamps, s (the runtime's clock; replay uses the log's).
+        on_state: called on the receiver thread with each new ``VehicleState``.
+        on_link: called with True/False when the link comes back / is lost.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        config: MavlinkConfig | None = None,
+        tlog_path: str | Path | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        on_state: Callable[[VehicleState], None] | None = None,
+        on_link: Callable[[bool], None] | None = None,
+    ) -> None:
+        self.url = url
+        self.cfg = config or MavlinkConfig()
+        self.replay = url.lower().endswith(".tlog")
+        self._clock = clock
+        self._replay_now = -math.inf
+        self._on_state = on_state
+        self._on_link = on_link
+        self._key = (
+            load_signing_key(self.cfg.signing_key_file) if self.cfg.signing_key_file else None
+        )
+        self._tlog = TlogWriter(tlog_path) if tlog_path and not self.replay else None
+        self.telemetry = TelemetryState(position_timeout_s=self.cfg.position_timeout_s)
+        self._conn: Any = None
+        self._cv = threading.Condition()
+        self._send_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._acks: dict[int, tuple[int, float]] = {}
+        self.params: dict[str, tuple[float, float]] = {}
+        self.autopilot_version: Any = None
+        self.texts: deque[tuple[float, str]] = deque(maxlen=100)
+        self._last_heard = -math.inf
+        self._up = False
+        self._ever_up = False
+        self._last_reopen = -math.inf
+        self._sticks = NEUTRAL
+        self._sticks_s = -math.inf
+        self._t0 = clock()
+        self.replay_done = threading.Event()
+        self._n = {
+            "losses": 0,
+            "reconnects": 0,
+            "reopens": 0,
+            "rejected": 0,
+            "bad": 0,
+            "withheld": 0,
+        }
+
+    # ---------------------------------------------------------------------------- lifecycle
+    def now(self) -> float:
+        """The link's clock, s (the recording's time when replaying)."""
+        return self._replay_now if self.replay else self._clock()
+
+    def connect(self, timeout_s: float | None = None) -> None:
+        """Open the URL and wait for the autopilot's first heartbeat.
+
+        Raises:
+            LinkError: naming the URL when it cannot be opened or nothing answers in time.
+        """
+        timeout = self.cfg.connect_timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + timeout
+        if self.replay and not Path(self.url).is_file():
+            raise LinkError(f"{self.url}: expected a readable .tlog file, found none")
+        while self._conn is None:
+            try:
+                self._conn = open_connection(self.url, self.cfg, self._key)
+            except OSError as exc:
+                if time.monotonic() >= deadline:
+                    raise LinkError(f"{self.url}: could not open the link ({exc})") from None
+                time.sleep(0.2)
+        self._start_thread(self._rx_loop, "mavlink-rx")
+        if not self.replay:
+            self._start_thread(self._tx_loop, "mavlink-tx")
+        with self._cv:
+            ok = self._cv.wait_for(
+                lambda: self.telemetry.heartbeat_s > -math.inf or self.replay_done.is_set(),
+                timeout=max(0.0, deadline - time.monotonic()),
+            )
+        if not ok or self.telemetry.heartbeat_s == -math.inf:
+            others = self._n["rejected"]
+            self.close()
+            hint = f" ({others} messages came from other system ids)" if others else ""
+            raise LinkError(
+                f"{self.url}: expected a HEARTBEAT from system {self.cfg.target_sysid} within "
+                f"{timeout:g} s, found none{hint}"
+            )
+        self._up = self._ever_up = True
+        if not self.replay:
+            self.request_intervals()
+
+    def _start_thread(self, target: Callable[[], None], name: str) -> None:
+        t = threading.Thread(target=target, name=name, daemon=True)
+        t.start()
+        self._threads.append(t)
+
+    def close(self) -> None:
+        """Stop the threads, close the connection and the .tlog."""
+        self._stop.set()
+        for t in self._threads:
+            if t is not threading.current_thread():
+                t.join(timeout=2.0)
+        self._threads.clear()
+        with self._send_lock:
+            if self._conn is not None:
+                self._conn.close()
+                self._conn = None
+        if self._tlog is not None:
+            self._tlog.close()
+
+    def __enter__(self) -> ArduSubLink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------------------ receive
+    def _rx_loop(self) -> None:
+        while not self._stop.is_set():
+            conn = self._conn
+            if conn is None:
+                time.sleep(0.02)
+                continue
+            try:
+                msg = (
+                    conn.recv_msg() if self.replay else conn.recv_match(blocking=True, timeout=0.05)
+                )
+            except Exception:
+                self._n["bad"] += 1
+                time.sleep(0.005)
+                continue
+            if msg is None:
+                if self.replay:
+                    self.replay_done.set()
+                    with self._cv:
+                        self._cv.notify_all()
+                    return
+                continue
+            if self.replay:
+                self._replay_now = float(msg._timestamp)
+            self._on_message(msg, self.now())
+
+    def _on_message(self, msg: Any, now: float) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self._n["bad"] += 1
+            return
+        if self._tlog is not None:
+            self._tlog.write(msg.get_msgbuf())
+        if msg.get_srcSystem() != self.cfg.target_sysid:
+            self._n["rejected"] += 1
+            return
+        self._last_heard = now
+        with self._cv:
+            changed = self.telemetry.update(msg, now)
+            if kind == "COMMAND_ACK":
+                self._acks[msg.command] = (msg.result, now)
+            elif kind == "PARAM_VALUE":
+                name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+                self.params[name] = (float(msg.param_value), now)
+            elif kind == "AUTOPILOT_VERSION":
+                self.autopilot_version = msg
+            elif kind == "STATUSTEXT":
+                self.texts.append((now, str(msg.text)))
+            self._cv.notify_all()
+        if changed and self._on_state is not None:
+            state = self.telemetry.state(now)
+            if state is not None:
+                self._on_state(state)
+
+    # --------------------------------------------------------------------------------- send
+    def _heard_recently(self, now: float) -> bool:
+        return now - self._last_heard <= self.cfg.link_timeout_s
+
+    def _send(self, msg: Any) -> bool:
+        with self._send_lock:
+            conn = self._conn
+            if conn is None or self.replay:
+                return False
+            try:
+                conn.mav.send(msg)
+            except OSError:
+                return False
+            if self._tlog is not None:
+                self._tlog.write(msg.get_msgbuf())
+        return True
+
+    def _tx_loop(self) -> None:
+        period = 1.0 / self.cfg.keepalive_hz
+        next_hb = 0.0
+        while not self._stop.is_set():
+            now = self._clock()
+            self._check_link(now)
+            if now >= next_hb:
+                next_hb = now + self.cfg.heartbeat_period_s
+                self._send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))  # GCS, ACTIVE
+            if self._heard_recently(now):
+                fresh = now - self._sticks_s <= self.cfg.command_hold_s
+                self._send_sticks(self._sticks if fresh else NEUTRAL)
+            self._stop.wait(period)
+
+    def _send_sticks(self, sticks: tuple[int, int, int, int]) -> bool:
+        x, y, z, r = sticks
+        return self._send(mav.MAVLink_manual_control_message(self.cfg.target_sysid, x, y, z, r, 0))
+
+    def _check_link(self, now: float) -> None:
+        heard = self._heard_recently(now)
+        if self._up and not heard:
+            self._up = False
+            self._n["losses"] += 1
+            log.warning(
+                "%s: link lost: autopilot unheard for %.2f s", self.url, now - self._last_heard
+            )
+            if self._on_link is not None:
+                self._on_link(False)
+        elif not self._up and heard and self._ever_up:
+            self._up = True
+            self._n["reconnects"] += 1
+            log.warning("%s: link back after %d loss(es)", self.url, self._n["losses"])
+            self.request_intervals()
+            if self._on_link is not None:
+                self._on_link(True)
+        if (
+            not self._up
+            and self._ever_up
+            and now - self._last_reopen >= self.cfg.reconnect_period_s
+        ):
+            self._last_reopen = now
+            self._reopen()
+
+    def _reopen(self) -> None:
+        with self._send_lock:
+            old, self._conn = self._conn, None
+            if old is not None:
+                old.close()
+            try:
+                self._conn = open_connection(self.url, self.cfg, self._key)
+                self._n["reopens"] += 1
+            except OSError as exc:
+                log.info("%s: reopen failed (%s); retrying", self.url, exc)
+
+    def request_intervals(self, rate_hz: float | None = None) -> None:
+        """Ask for every telemetry message at ``rate_hz`` (default: config telemetry_hz)."""
+        us = 1e6 / (rate_hz or self.cfg.telemetry_hz)
+        for msg_id in TELEMETRY_IDS.values():
+            self._send(self._command_msg(mav.MAV_CMD_SET_MESSAGE_INTERVAL, [msg_id, us]))
+
+    def _command_msg(self, command: int, params: list[float], confirmation: int = 0) -> Any:
+        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        return mav.MAVLink_command_long_message(
+            self.cfg.target_sysid, self.cfg.target_compid, command, confirmation, *p
+        )
+
+    def command(self, command: int, params: list[float], timeout_s: float | None = None) -> int:
+        """Send COMMAND_LONG and return the COMMAND_ACK result (retried once at half time).
+
+        Raises:
+            LinkError: when the link is down or no ACK comes within the timeout.
+        """
+        timeout = self.cfg.ack_timeout_s if timeout_s is None else timeout_s
+        name = mav.enums["MAV_CMD"][command].name if command in mav.enums["MAV_CMD"] else command
+        if self.replay:
+            raise LinkError(f"{self.url}: a recorded log is read-only; cannot send {name}")
+        if not self._heard_recently(self._clock()):
+            raise LinkError(f"{self.url}: autopilot not heard recently; not sending {name}")
+        with self._cv:
+            self._acks.pop(command, None)
+        start = time.monotonic()
+        for attempt in range(2):
+            self._send(self._command_msg(command, params, attempt))
+            with self._cv:
+                if self._cv.wait_for(lambda: command in self._acks, timeout=timeout / 2):
+                    return self._acks[command][0]
+        raise LinkError(
+            f"{self.url}: expected COMMAND_ACK for {name} within {time.monotonic() - start:.1f} s, "
+            "found none"
+        )
+
+    def _wait_heartbeat(
+        self, pred: Callable[[], bool], after_s: float, what: str, t: float
+    ) -> None:
+        with self._cv:
+            ok = self._cv.wait_for(
+                lambda: self.telemetry.heartbeat_s > after_s and pred(), timeout=t
+            )
+        if not ok:
+            raise LinkError(
+                f"{self.url}: expected a heartbeat showing {what} within {t:g} s, found "
+                f"mode {self.telemetry.mode}, armed={self.telemetry.armed}"
+            )
+
+    def _ack_ok(self, result: int, what: str, hint: str = "") -> None:
+        if result != mav.MAV_RESULT_ACCEPTED:
+            raise LinkError(
+                f"{self.url}: expected {what} to be ACCEPTED, found {_RESULTS.get(result, result)}"
+                + hint
+            )
+
+    def arm(self, timeout_s: float | None = None) -> None:
+        """Arm; confirmed by COMMAND_ACK ACCEPTED and a heartbeat with the armed flag."""
+        t0 = self.now()
+        self._ack_ok(self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [1.0]), "ARM")
+        self._wait_heartbeat(
+            lambda: self.telemetry.armed, t0, "armed", timeout_s or self.cfg.confirm_timeout_s
+        )
+
+    def disarm(self, timeout_s: float | None = None, force: bool = False) -> None:
+        """Disarm; confirmed by COMMAND_ACK and a heartbeat without the armed flag."""
+        t0 = self.now()
+        params = [0.0, 21196.0 if force else 0.0]
+        self._ack_ok(self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, params), "DISARM")
+        self._wait_heartbeat(
+            lambda: not self.telemetry.armed,
+            t0,
+            "disarmed",
+            timeout_s or self.cfg.confirm_timeout_s,
+        )
+
+    def set_mode(self, mode: str, timeout_s: float | None = None) -> None:
+        """Switch to an ArduSub mode by name; confirmed by COMMAND_ACK and heartbeat."""
+        if mode not in MODE_NUMBERS:
+            raise ValueError(f"mode: expected one of {', '.join(MODE_NUMBERS)}, found {mode!r}")
+        number = MODE_NUMBERS[mode]
+        t0 = self.now()
+        result = self.command(mav.MAV_CMD_DO_SET_MODE, [1.0, float(number)])
+        hint = (
+            " (GUIDED and POSHOLD need a position estimate)"
+            if mode in ("GUIDED", "POSHOLD")
+            else ""
+        )
+        self._ack_ok(result, f"mode {mode}", hint)
+        self._wait_heartbeat(
+            lambda: self.telemetry.heartbeat.custom_mode == number, t0, f"mode {mode}",
+            timeout_s or self.cfg.confirm_timeout_s,
+        )  # fmt: skip
+
+    def engage(self, timeout_s: float | None = None) -> CommandPath:
+        """Pick the command path, switch to its mode, zero the command and arm.
+
+        GUIDED when the config allows and a position estimate exists (falling back to ALT_HOLD
+        if the autopilot refuses GUIDED); otherwise ALT_HOLD + MANUAL_CONTROL.
+        """
+        with self._cv:
+            has_position = self.telemetry.position_valid(self.now())
+        want_guided = self.cfg.path == "guided" or (self.cfg.path == "auto" and has_position)
+        if want_guided:
+            try:
+                self.set_mode("GUIDED", timeout_s)
+            except LinkError as exc:
+                if self.cfg.path == "guided":
+                    raise
+                log.warning("%s; falling back to ALT_HOLD + MANUAL_CONTROL", exc)
+                self.set_mode("ALT_HOLD", timeout_s)
+        else:
+            self.set_mode("ALT_HOLD", timeout_s)
+        self.stop()
+        if not self.telemetry.armed:
+            self.arm(timeout_s)
+        return self.command_path()
+
+    def command_path(self) -> CommandPath:
+        """The path ``send_velocity`` uses in the vehicle's current mode."""
+        mode = self.telemetry.mode
+        if mode == "GUIDED":
+            return CommandPath.GUIDED
+        if mode in _STICK_MODES:
+            return CommandPath.MANUAL_CONTROL
+        return CommandPath.NONE
+
+    def send_velocity(self, cmd: VelocityCommand) -> bool:
+        """Command a velocity (world NED or body FRD) and yaw rate on the active path.
+
+        Returns False, sending nothing, when the autopilot was not heard recently, the link
+        is a replay, or the mode takes no velocity (SURFACE, AUTO, ...).
+        """
+        now = self._clock()
+        if self.replay or not self._heard_recently(now):
+            self._n["withheld"] += 1
+            return False
+        path = self.command_path()
+        if path == CommandPath.GUIDED:
+            frame = FRAME_LOCAL_NED if cmd.frame == Frame.WORLD_NED else self.cfg.body_frame
+            vx, vy, vz = (float(c) for c in cmd.velocity_m_s)
+            boot_ms = int((now - self._t0) * 1000) & 0xFFFFFFFF
+            return self._send(
+                mav.MAVLink_set_position_target_local_ned_message(
+                    boot_ms, self.cfg.target_sysid, self.cfg.target_compid, frame,
+                    MASK_VELOCITY_YAW_RATE, 0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0, 0.0,
+                    float(cmd.yaw_rate_rad_s),
+                )
+            )  # fmt: skip
+        if path == CommandPath.MANUAL_CONTROL:
+            body = cmd.in_body(self.telemetry.rpy_rad[2]).velocity_m_s
+            sticks = velocity_to_sticks(body, cmd.yaw_rate_rad_s, self.cfg.sticks)
+            self._sticks, self._sticks_s = sticks, now
+            return self._send_sticks(sticks)
+        self._n["withheld"] += 1
+        return False
+
+    def stop(self) -> bool:
+        """Zero velocity and yaw rate on the active path (sticks neutral in any case)."""
+        self._sticks, self._sticks_s = NEUTRAL, self._clock()
+        return self.send_velocity(VelocityCommand.stop(self.now(), "stop"))
+
+    # ---------------------------------------------------------------------------- queries
+    def latest_state(self, max_age_s: float) -> VehicleState | None:
+        """Newest state, or None when attitude or depth is older than ``max_age_s``."""
+        now = self.now()
+        with self._cv:
+            st = self.telemetry.state(now)
+        if (
+            st is None
+            or now - st.attitude_stamp_s > max_age_s
+            or now - st.depth_stamp_s > max_age_s
+        ):
+            return None
+        return st
+
+    def get_param(self, name: str, timeout_s: float = 1.5) -> float | None:
+        """Read one parameter (PARAM_REQUEST_READ); None if the autopilot has no such name."""
+        if self.replay or not self._heard_recently(self._clock()):
+            raise LinkError(f"{self.url}: autopilot not heard recently; cannot read {name}")
+        t0 = self.now()
+        for _ in range(2):
+            self._send(mav.MAVLink_param_request_read_message(
+                self.cfg.target_sysid, self.cfg.target_compid, name.encode(), -1))  # fmt: skip
+            with self._cv:
+                if self._cv.wait_for(
+                    lambda: name in self.params and self.params[name][1] >= t0, timeout_s / 2
+                ):
+                    return self.params[name][0]
+        return None
+
+    def set_param(self, name: str, value: float, timeout_s: float = 1.5) -> None:
+        """Write one parameter and wait for the autopilot to echo the new value."""
+        t0 = self.now()
+        msg = mav.MAVLink_param_set_message(
+            self.cfg.target_sysid, self.cfg.target_compid, name.encode(), float(value), 9
+        )
+        self._send(msg)
+        with self._cv:
+            ok = self._cv.wait_for(
+                lambda: name in self.params and self.params[name][1] >= t0
+                and abs(self.params[name][0] - value) < 1e-3, timeout_s,
+            )  # fmt: skip
+        if not ok:
+            raise LinkError(f"{self.url}: expected PARAM_VALUE {name}={value:g}, found none")
+
+    def request_autopilot_version(self, timeout_s: float = 1.5) -> Any:
+        """AUTOPILOT_VERSION via MAV_CMD_REQUEST_MESSAGE (None if not answered)."""
+        try:
+            self.command(mav.MAV_CMD_REQUEST_MESSAGE, [148.0], timeout_s)
+        except LinkError:
+            return None
+        with self._cv:
+            self._cv.wait_for(lambda: self.autopilot_version is not None, timeout_s)
+        return self.autopilot_version
+
+    def status(self) -> LinkStatus:
+        """Link health counters."""
+        n = self._n
+        return LinkStatus(
+            self.url, self._heard_recently(self.now()), self._last_heard, n["losses"],
+            n["reconnects"], n["reopens"], n["rejected"], n["bad"], n["withheld"], self.replay,
+        )  # fmt: skip

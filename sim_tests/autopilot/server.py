@@ -1,0 +1,188 @@
+"""Serving a ``SimAutopilot`` on a real socket, in real time, from a background thread.
+
+``start_sim_autopilot()`` is the in-process pair helper for tests and the runtime: it binds a
+free loopback port, steps the autopilot at a fixed rate on the monotonic clock, and tells the
+caller the URL a GCS (the bridge, MAVProxy) connects to.
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+import threading
+import time
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+from pymavlink import mavutil
+
+from fishaware.frames import FloatArray
+from sim_tests.autopilot.config import SimAutopilotConfig
+from sim_tests.autopilot.endpoint import SimAutopilot
+from sim_tests.vehicle import SimVehicle, VehicleDynamicsConfig
+
+
+class _TcpServer(mavutil.mavtcpin):  # type: ignore[misc]
+    """pymavlink's tcpin, but a closed peer frees the slot for the next client."""
+
+    def recv(self, n: int | None = None) -> Any:
+        had_peer = self.port is not None
+        data = super().recv(n)
+        if had_peer and self.port is not None and data == b"":
+            try:
+                peek = self.port.recv(1, socket.MSG_PEEK)
+            except OSError as exc:
+                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK):
+                    return data
+                peek = b""
+            if peek == b"":  # orderly shutdown by the peer
+                self.port.close()
+                self.port = None
+                self.fd = self.listen.fileno()
+        return data
+
+
+def open_endpoint(
+    url: str, sysid: int = 1, compid: int = 1, signing_key: bytes | None = None
+) -> Any:
+    """Open the autopilot's side of a link: ``udpin:``/``udpout:``/``tcpin:``/``tcp:`` URLs.
+
+    Port 0 binds a free port (read it back with ``bound_port``). With ``signing_key`` (32
+    bytes) outgoing messages are signed and unsigned or badly signed ones are dropped.
+    """
+    if url.startswith("tcpin:"):
+        conn = _TcpServer(url[len("tcpin:") :], source_system=sysid, source_component=compid)
+    else:
+        conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
+    if signing_key is not None:
+        conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None)
+    return conn
+
+
+def bound_port(conn: Any) -> int:
+    """The local port a listening endpoint is bound to."""
+    sock = conn.listen if isinstance(conn, mavutil.mavtcpin) else conn.port
+    return int(sock.getsockname()[1])
+
+
+class AutopilotServer:
+    """A ``SimAutopilot`` stepped in real time on its own thread.
+
+    Attributes:
+        autopilot: the served autopilot (touch it only under ``lock`` while running).
+        url: the URL the autopilot listens on (with the real port).
+        client_url: the URL a GCS on this host uses to reach it.
+        lock: held during every step.
+    """
+
+    def __init__(self, autopilot: SimAutopilot, url: str, rate_hz: float = 50.0) -> None:
+        self.autopilot = autopilot
+        self.rate_hz = rate_hz
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._paused = threading.Event()
+        self._thread: threading.Thread | None = None
+        conn = autopilot.connection
+        scheme, _, rest = url.partition(":")
+        host = rest.rsplit(":", 1)[0]
+        if scheme in ("udpin", "tcpin"):
+            port = bound_port(conn)
+            self.url = f"{scheme}:{host}:{port}"
+            self.client_url = f"{'udpout' if scheme == 'udpin' else 'tcp'}:{host}:{port}"
+        else:
+            self.url = url
+            self.client_url = url.replace("udpout:", "udpin:", 1).replace("tcp:", "tcpin:", 1)
+
+    def start(self) -> AutopilotServer:
+        """Start stepping on a daemon thread."""
+        self._thread = threading.Thread(target=self._run, name="sim-autopilot", daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        period = 1.0 / self.rate_hz
+        last = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if not self._paused.is_set():
+                with self.lock:
+                    self.autopilot.step(now, min(now - last, 0.2))
+            last = now
+            time.sleep(max(0.0, period - (time.monotonic() - now)))
+
+    def pause(self) -> None:
+        """Stop stepping and answering (as a frozen or unplugged vehicle would)."""
+        self._paused.set()
+
+    def resume(self) -> None:
+        """Resume after ``pause``; messages queued on the socket meanwhile are then read."""
+        self._paused.clear()
+
+    def snapshot(self) -> dict[str, Any]:
+        """A consistent copy of the vehicle and autopilot state."""
+        with self.lock:
+            ap = self.autopilot
+            return {
+                "position_m": ap.vehicle.position_m.copy(),
+                "yaw_rad": ap.vehicle.yaw_rad,
+                "yaw_rate_rad_s": ap.vehicle.yaw_rate_rad_s,
+                "body_velocity_m_s": ap.vehicle.body_velocity_m_s.copy(),
+                "world_velocity_m_s": ap.vehicle.world_velocity_m_s.copy(),
+                "mode": ap.mode.name,
+                "armed": ap.armed,
+                "failsafe_gcs": ap.failsafe_gcs,
+                "failsafe_pilot": ap.failsafe_pilot,
+                "counters": dict(ap.counters),
+                "events": list(ap.events),
+                "now_s": ap.now_s,
+            }
+
+    def stop(self) -> None:
+        """Stop the thread and close the socket."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        if self.autopilot.connection is not None:
+            self.autopilot.connection.close()
+
+    def __enter__(self) -> AutopilotServer:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()
+
+
+def start_sim_autopilot(
+    position_estimate: bool = True,
+    url: str = "udpin:127.0.0.1:0",
+    config: SimAutopilotConfig | None = None,
+    vehicle: SimVehicle | None = None,
+    start_position_m: FloatArray | None = None,
+    signing_key: bytes | None = None,
+    rate_hz: float = 50.0,
+) -> AutopilotServer:
+    """Start a simulated ArduSub on ``url`` (default: a free UDP port on loopback).
+
+    Returns the running server; connect a GCS to ``server.client_url`` and ``stop()`` it after.
+    """
+    cfg = config or SimAutopilotConfig()
+    if vehicle is None:
+        start = np.array([0.0, 0.0, 5.0]) if start_position_m is None else start_position_m
+        vehicle = SimVehicle(VehicleDynamicsConfig(), start)
+    conn = open_endpoint(url, cfg.sysid, 1, signing_key)
+    ap = SimAutopilot(vehicle, position_estimate, cfg, conn, boot_s=time.monotonic())
+    return AutopilotServer(ap, url, rate_hz).start()
+
+
+def read_signing_key(path: str | Path) -> bytes:
+    """Load a MAVLink 2 signing key file (same formats as the bridge accepts)."""
+    from bridge.mavlink.signing import load_signing_key
+
+    return load_signing_key(path)
