@@ -40,6 +40,9 @@ class StereoMatchConfig:
     range_max_m: float = spec(6.0, 0.1, 100.0, "farthest fin depth to look for, m")
     row_tolerance_px: float = spec(2.0, 0.0, 100.0, "row offset always allowed, px (rectified)")
     row_tolerance_frac: float = spec(0.25, 0.0, 2.0, "extra row offset allowed, x box height")
+    disparity_margin_frac: float = spec(
+        0.15, 0.0, 2.0, "disparity window widened by this x box width (box-centre noise)"
+    )
     sigma_row_frac: float = spec(0.06, 0.001, 1.0, "row-offset scale of the cost, x box height")
     sigma_log_size: float = spec(0.15, 0.01, 2.0, "size-ratio scale of the cost (log ratio)")
     sigma_appearance: float = spec(0.25, 0.01, 2.0, "appearance scale of the cost (1 - NCC)")
@@ -161,7 +164,8 @@ def pair_costs(
     dy = cl[..., 1] - cr[..., 1]
     d = cl[..., 0] - cr[..., 0]
     row_tol = cfg.row_tolerance_px + cfg.row_tolerance_frac * h
-    margin = 0.5 * np.maximum(wl, wr)  # box centres of a wide oblique fin may disagree
+    # Box centres of a partly occluded or oblique fin disagree by a fraction of its width.
+    margin = 2.0 + cfg.disparity_margin_frac * np.maximum(wl, wr)
     feasible = (np.abs(dy) <= row_tol) & (d >= d_lo - margin) & (d <= d_hi + margin)
     sigma_row = np.maximum(cfg.sigma_row_frac * h, 0.5)
     c = (

@@ -1,0 +1,133 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from perception_fixtures import distorted_calibration, write_opencv, write_ros
+
+from fishaware.frames import Frame
+from fishaware.rig import StereoRigConfig
+from perception.calib_io import load_calibration, load_opencv, save_project
+from perception.calibration import CalibrationError, StereoCalibration
+
+
+def _same(a: StereoCalibration, b: StereoCalibration) -> None:
+    np.testing.assert_allclose(a.K1, b.K1, atol=1e-9)
+    np.testing.assert_allclose(a.D2, b.D2, atol=1e-12)
+    np.testing.assert_allclose(a.R, b.R, atol=1e-9)
+    np.testing.assert_allclose(a.T_m, b.T_m, atol=1e-9)
+    np.testing.assert_allclose(a.P2, b.P2, atol=1e-6)
+    assert abs(a.baseline_m - b.baseline_m) < 1e-9
+
+
+def test_from_rig_matches_rig_geometry():
+    rig = StereoRigConfig()
+    c = StereoCalibration.from_rig(rig)
+    print("f", c.focal_px, "b", c.baseline_m, "d(0.7 m)", float(c.disparity_px(0.7)))
+    assert c.baseline_m == pytest.approx(0.042)
+    assert c.focal_px == pytest.approx(rig.focal_px)
+    assert float(c.disparity_px(0.7)) == pytest.approx(rig.focal_px * 0.042 / 0.7)
+    # The right camera centre sits +b along left x.
+    np.testing.assert_allclose(-c.R.T @ c.T_m, [0.042, 0, 0], atol=1e-12)
+    half = c.scaled(0.5)
+    assert (half.image_width_px, half.image_height_px) == (960, 600)
+    assert half.focal_px == pytest.approx(c.focal_px / 2)
+
+
+def test_rectify_points_round_trip_and_rows_agree():
+    c = distorted_calibration()
+    rng = np.random.default_rng(1)
+    p = np.column_stack(
+        [rng.uniform(-0.8, 0.8, 50), rng.uniform(-0.5, 0.5, 50), rng.uniform(0.5, 4, 50)]
+    )
+    pl = c.project(p, Frame.CAM_LEFT_OPTICAL)
+    pr = c.project(p, Frame.CAM_RIGHT_OPTICAL)
+    rl = c.rectify_points(pl, Frame.CAM_LEFT_OPTICAL)
+    rr = c.rectify_points(pr, Frame.CAM_RIGHT_OPTICAL)
+    row_err = np.abs(rl[:, 1] - rr[:, 1]).max()
+    back = c.unrectify_points(rl, Frame.CAM_LEFT_OPTICAL)
+    print("max row offset after rectification", row_err, "round trip", np.abs(back - pl).max())
+    assert row_err < 0.01
+    np.testing.assert_allclose(back, pl, atol=0.01)
+
+
+def test_opencv_pair_loads_in_mm_and_computes_rectification_when_absent(tmp_path: Path):
+    c = distorted_calibration()
+    ip, ep = write_opencv(c, tmp_path)
+    loaded = load_calibration([str(ep), str(ip)], translation_unit="mm")
+    _same(loaded, c)
+    (tmp_path / "b").mkdir()
+    ip2, ep2 = write_opencv(c, tmp_path / "b", unit_scale=1.0, with_rect=False)
+    _same(load_opencv(ip2, ep2, "m"), c)
+
+
+def test_opencv_unit_must_be_declared_and_mix_up_is_caught(tmp_path: Path):
+    c = distorted_calibration()
+    ip, ep = write_opencv(c, tmp_path)  # T in mm
+    with pytest.raises(CalibrationError, match="translation unit: expected a declared unit"):
+        load_calibration([ip, ep])
+    with pytest.raises(CalibrationError, match=r"extrinsics.yml: T: .*looks like millimetres"):
+        load_calibration([ip, ep], translation_unit="m")
+
+
+def test_opencv_missing_size_field_and_wrong_shape(tmp_path: Path):
+    c = distorted_calibration()
+    ip, ep = write_opencv(c, tmp_path, with_size=False)
+    with pytest.raises(
+        CalibrationError, match=r"intrinsics.yml: image size: expected .*--image-size"
+    ):
+        load_calibration([ip, ep], translation_unit="mm")
+    ok = load_calibration([ip, ep], translation_unit="mm", image_size_px=(1920, 1200))
+    assert ok.image_width_px == 1920
+    text = ip.read_text().replace("rows: 3\n   cols: 3", "rows: 1\n   cols: 9", 1)
+    ip.write_text(text)
+    with pytest.raises(
+        CalibrationError, match=r"intrinsics.yml: K1: expected shape \(3, 3\), found shape \(1, 9\)"
+    ):
+        load_calibration([ip, ep], translation_unit="mm", image_size_px=(1920, 1200))
+
+
+def test_ros_pair_loads(tmp_path: Path):
+    c = distorted_calibration()
+    lp, rp = write_ros(c, tmp_path)
+    loaded = load_calibration([lp, rp])
+    _same(loaded, c)
+    np.testing.assert_allclose(loaded.Q, c.Q, atol=1e-6)
+
+
+def test_project_yaml_round_trip_and_broken_files(tmp_path: Path):
+    c = distorted_calibration()
+    p = tmp_path / "calib.yaml"
+    save_project(c, p)
+    _same(load_calibration([p]), c)
+    data = yaml.safe_load(p.read_text())
+    bad = dict(data)
+    del bad["R"]
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(CalibrationError, match=r"calib.yaml: R: expected a matrix, found missing"):
+        load_calibration([p])
+    bad = dict(data)
+    bad["R"] = (np.asarray(data["R"]) * 1.1).tolist()
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(CalibrationError, match=r"calib.yaml: R: expected an orthonormal rotation"):
+        load_calibration([p])
+    bad = dict(data)
+    bad["T"] = (np.asarray(data["T"]) * 1000).tolist()  # mm values declared as m
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(
+        CalibrationError,
+        match=r"calib.yaml: T: expected a baseline of 5-2000 mm, found 41.* mm .*millimetres",
+    ):
+        load_calibration([p])
+    bad = dict(data)
+    bad["left"] = {"K": [[-5, 0, 1], [0, 5, 1], [0, 0, 1]], "D": []}
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(CalibrationError, match=r"calib.yaml: K1: expected positive focal lengths"):
+        load_calibration([p])
+    bad = dict(data)
+    del bad["image_height_px"]
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(
+        CalibrationError, match=r"calib.yaml: image_height_px: expected the image size"
+    ):
+        load_calibration([p])
