@@ -1,0 +1,359 @@
+"""The runtime that drives a vehicle: perception -> estimation -> planner -> vehicle link.
+
+One loop, used unchanged live and in simulation. Each tick (default 10 Hz):
+
+1. read the newest telemetry from the ``VehicleLink`` and add the pose to the pose history;
+2. take every new ``FishObservations`` from the ``ObservationSource`` (the image path stays in
+   the source's process) and give each to the tracker with the vehicle pose interpolated at the
+   frame's own stamp;
+3. forecast the tracks at the planner's stage times, build the mission reference (slowed by the
+   fish-aware speed scale) and solve the MPC;
+4. let the ``Supervisor`` decide what may be sent (watchdogs), and send it;
+5. record inputs and decisions to MCAP.
+
+Time is an argument: ``step(now_s)`` never reads a clock; ``run()`` paces ``step`` on the clock
+it is given (wall clock live, sim clock in simulation).
+
+Without a horizontal position estimate (no DVL/USBL; the ALT_HOLD + MANUAL_CONTROL path) the
+runtime dead-reckons north/east from its own velocity commands (times the configured tracking
+fraction). The tracker and the planner both use that same estimate, so fish positions relative to
+the vehicle, which is what the standoff needs, stay right while the absolute drift grows; missions
+are then best given relative to the start (station keeping, short transects).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from bridge.mavlink.link import CommandPath, VehicleLink
+from bridge.recording import McapRecorder
+from bridge.ros import convert
+from bridge.watchdog import Decision, RuntimeMode, Supervisor, WatchdogConfig
+from estimation import FishTracker, PoseHistory, predict
+from fishaware.config import spec
+from fishaware.frames import FloatArray, Frame
+from fishaware.mission import MissionConfig, MissionTracker
+from fishaware.pose import Pose
+from fishaware.rig import StereoRigConfig
+from fishaware.types import FishObservations, FishTracks, VehicleState, VelocityCommand
+from planner.mpc import Planner, PlanResult
+
+
+class ObservationSource(Protocol):
+    """Where fish observations come from: a camera + perception pipeline, or the simulator."""
+
+    def poll(self, now_s: float) -> list[FishObservations]:
+        """Every observation frame completed since the last call, oldest first."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class RuntimeConfig:
+    """Rates, watchdogs and dead reckoning of the runtime."""
+
+    rate_hz: float = spec(10.0, 1.0, 50.0, "planner / command rate, Hz")
+    watchdog: WatchdogConfig = spec(WatchdogConfig(), doc="watchdog timeouts")
+    dead_reckoning_gain: float = spec(
+        0.85, 0.1, 1.0, "fraction of commanded horizontal velocity assumed achieved (no DVL)"
+    )
+    record_fish_every_s: float = spec(0.2, 0.0, 10.0, "period of fish/markers in the MCAP, s")
+
+
+@dataclass(frozen=True, slots=True)
+class TickReport:
+    """What one runtime tick saw and did (the closed-loop metrics are built from these)."""
+
+    now_s: float
+    mode: RuntimeMode
+    sent: VelocityCommand | None
+    plan: PlanResult | None
+    n_tracks: int
+    n_observation_frames: int
+    perception_latency_s: float
+    progress: float
+    reason: str
+
+
+@dataclass
+class RuntimeCounters:
+    """Counts a report or a status topic shows."""
+
+    ticks: int = 0
+    commands_sent: int = 0
+    commands_withheld: int = 0
+    observation_frames: int = 0
+    frames_without_pose: int = 0
+    planner_fallbacks: int = 0
+    stops_sent: int = 0
+    mode_changes: list[tuple[float, str, str]] = field(default_factory=list)
+
+
+class Runtime:
+    """The closed loop around one vehicle.
+
+    Args:
+        cfg: runtime settings.
+        link: the vehicle (ArduSub over MAVLink, or the simulated autopilot).
+        source: fish observations (perception pipeline or simulator).
+        tracker: the 3D fish tracker.
+        planner: the MPC.
+        mission: the mission to fly.
+        rig: camera mount (``T_body_cam``).
+        recorder: where to record, or None.
+    """
+
+    def __init__(
+        self,
+        cfg: RuntimeConfig,
+        link: VehicleLink,
+        source: ObservationSource,
+        tracker: FishTracker,
+        planner: Planner,
+        mission: MissionConfig,
+        rig: StereoRigConfig,
+        recorder: McapRecorder | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.link = link
+        self.source = source
+        self.tracker = tracker
+        self.planner = planner
+        self.mission_cfg = mission
+        self.T_body_cam: Pose = rig.T_body_cam()
+        self.recorder = recorder
+        self.supervisor = Supervisor(cfg.watchdog)
+        self.poses = PoseHistory()
+        self.counters = RuntimeCounters()
+        self.mission: MissionTracker | None = None
+        self.tracks: FishTracks = FishTracks.empty(0.0)
+        self.last_observation_s: float | None = None
+        self.command_path: CommandPath | None = None
+        self._dr_north_east = np.zeros(2)
+        self._dr_last_s: float | None = None
+        self._last_sent: VelocityCommand | None = None
+        self._last_fish_record_s = -np.inf
+
+    # ----------------------------------------------------------------------- engage
+    def engage(self, timeout_s: float = 10.0) -> CommandPath:
+        """Switch the vehicle to the command path's mode and arm it; the runtime now commands."""
+        path = self.link.engage(timeout_s)
+        self.command_path = path
+        mode = {CommandPath.GUIDED: "GUIDED", CommandPath.MANUAL_CONTROL: "ALT_HOLD"}.get(path)
+        if mode is None:
+            raise RuntimeError(f"link {self.link.url}: vehicle mode takes no commands after engage")
+        self.supervisor.engage(mode)
+        self.planner.reset()
+        return path
+
+    # ------------------------------------------------------------------------- tick
+    def _estimate(self, state: VehicleState, now_s: float) -> VehicleState:
+        """Telemetry, or telemetry with dead-reckoned north/east when there is no position."""
+        if state.position_valid:
+            self._dr_north_east = state.position_m[:2].copy()
+            self._dr_last_s = now_s
+            return state
+        if self._dr_last_s is not None and self._last_sent is not None:
+            dt = max(0.0, now_s - self._dr_last_s)
+            v = self._last_sent
+            if v.frame == Frame.BODY_FRD:
+                c, s = np.cos(state.yaw_rad), np.sin(state.yaw_rad)
+                b = v.velocity_m_s
+                vn, ve = c * b[0] - s * b[1], s * b[0] + c * b[1]
+            else:
+                vn, ve = v.velocity_m_s[0], v.velocity_m_s[1]
+            self._dr_north_east += self.cfg.dead_reckoning_gain * dt * np.array([vn, ve])
+        self._dr_last_s = now_s
+        pose = Pose(
+            state.pose.rotation,
+            np.array([*self._dr_north_east, state.depth_m]),
+            Frame.WORLD_NED,
+            Frame.BODY_FRD,
+        )
+        vel = np.array([*(self._dr_velocity()), state.velocity_m_s[2]])
+        return VehicleState(
+            state.stamp_s,
+            pose,
+            vel,
+            state.yaw_rate_rad_s,
+            state.armed,
+            state.mode,
+            False,
+            state.attitude_stamp_s,
+            state.position_stamp_s,
+            state.depth_stamp_s,
+            state.heartbeat_stamp_s,
+        )
+
+    def _dr_velocity(self) -> FloatArray:
+        if self._last_sent is None or self._last_sent.frame != Frame.WORLD_NED:
+            return np.zeros(2)
+        return self.cfg.dead_reckoning_gain * self._last_sent.velocity_m_s[:2]
+
+    def step(self, now_s: float) -> TickReport:
+        """One tick of the loop at time ``now_s`` (see the module docstring)."""
+        self.counters.ticks += 1
+        raw = self.link.latest_state(max_age_s=float("inf"))
+        state = None if raw is None else self._estimate(raw, now_s)
+        if state is not None:
+            self.poses.add_state(state)
+        frames = self.source.poll(now_s)
+        latency = float("nan")
+        for obs in frames:
+            self.counters.observation_frames += 1
+            if self.poses.T_world_cam(obs.stamp_s, self.T_body_cam) is None:
+                self.counters.frames_without_pose += 1
+                continue
+            self.tracks = self.tracker.step(obs, self.poses, now_s)
+            self.last_observation_s = obs.stamp_s
+            latency = now_s - obs.stamp_s
+            if self.recorder is not None:
+                self.recorder.write(
+                    "/fishaware/observations", convert.observation_cloud(obs), obs.stamp_s
+                )
+        self.tracks = self.tracker.tracks_at(now_s)
+        plan: PlanResult | None = None
+        progress = 0.0 if self.mission is None else self.mission.progress()
+        complete = False
+        if state is not None and self.supervisor.engaged_mode is not None:
+            if self.mission is None:
+                self.mission = MissionTracker(
+                    self.mission_cfg, state.position_m, now_s, start_yaw_rad=state.yaw_rad
+                )
+            times = self.planner.horizon_times(now_s)
+            forecast = predict(self.tracks, times)
+            scale = self.planner.speed_scale(state, forecast, now_s)
+            reference = self.mission.reference(state.position_m, now_s, times, scale)
+            progress, complete = reference.progress, reference.complete
+            plan = self.planner.solve(state, forecast, reference, now_s)
+            if not plan.ok:
+                self.counters.planner_fallbacks += 1
+        decision = self.supervisor.decide(
+            now_s, state, self.last_observation_s, plan is None or plan.ok, complete
+        )
+        sent = self._act(decision, plan, now_s)
+        self._record(now_s, state, plan, sent, decision)
+        return TickReport(
+            now_s,
+            decision.mode,
+            sent,
+            plan,
+            len(self.tracks),
+            len(frames),
+            latency,
+            progress,
+            decision.reason,
+        )
+
+    def _act(self, d: Decision, plan: PlanResult | None, now_s: float) -> VelocityCommand | None:
+        if d.send_stop_once:
+            if self.link.stop():
+                self.counters.stops_sent += 1
+            self._last_sent = None
+        if not d.send or plan is None:
+            self.counters.commands_withheld += int(plan is not None)
+            if not d.send:
+                self._last_sent = None
+            return None
+        cmd = plan.command
+        if d.command_scale < 1.0:
+            cmd = VelocityCommand(
+                now_s,
+                cmd.frame,
+                cmd.velocity_m_s * d.command_scale,
+                cmd.yaw_rate_rad_s * d.command_scale,
+                f"{cmd.reason}+{d.mode.value}",
+            )
+        if self.link.send_velocity(cmd):
+            self.counters.commands_sent += 1
+            self._last_sent = cmd
+            return cmd
+        self.counters.commands_withheld += 1
+        self._last_sent = None
+        return None
+
+    def _record(
+        self,
+        now_s: float,
+        state: VehicleState | None,
+        plan: PlanResult | None,
+        sent: VelocityCommand | None,
+        d: Decision,
+    ) -> None:
+        rec = self.recorder
+        if rec is None:
+            return
+        if state is not None:
+            rec.write("/fishaware/odometry", convert.odometry(state), now_s)
+            if sent is not None:
+                rec.write("/fishaware/cmd_vel", convert.twist_stamped(sent, state.yaw_rad), now_s)
+        if now_s - self._last_fish_record_s >= self.cfg.record_fish_every_s:
+            self._last_fish_record_s = now_s
+            rec.write("/fishaware/fish", convert.fish_cloud(self.tracks), now_s)
+            rec.write(
+                "/fishaware/fish_markers",
+                convert.fish_markers(self.tracks, self.planner.cfg.standoff_body_lengths),
+                now_s,
+            )
+        values = {"reason": d.reason, "tracks": str(len(self.tracks))}
+        level = 0 if d.mode == RuntimeMode.ACTIVE else 1
+        if plan is not None:
+            values.update(
+                {
+                    "status": plan.status.value,
+                    "solve_ms": f"{plan.solve_time_s * 1e3:.2f}",
+                    "min_clearance_bl": f"{plan.min_clearance_bl:.3f}",
+                    "speed_scale": f"{plan.speed_scale:.3f}",
+                    "detail": plan.detail,
+                }
+            )
+            rec.write(
+                "/fishaware/plan", convert.path(now_s, plan.path[:, :3], plan.path[:, 3]), now_s
+            )
+            if not plan.ok:
+                level = 1
+        rec.write(
+            "/fishaware/status",
+            convert.diagnostic_array(now_s, [("runtime", level, d.mode.value, values)]),
+            now_s,
+        )
+
+    # -------------------------------------------------------------------------- run
+    def run(
+        self,
+        clock: Callable[[], float],
+        sleep: Callable[[float], None] = time.sleep,
+        until: Callable[[TickReport], bool] | None = None,
+        stop_event: threading.Event | None = None,
+        on_tick: Callable[[TickReport], None] | None = None,
+    ) -> list[TickReport]:
+        """Tick at ``cfg.rate_hz`` on ``clock`` until ``until(report)`` or ``stop_event``.
+
+        The vehicle is stopped (zero velocity and yaw rate) when the loop ends, however it ends.
+        """
+        period = 1.0 / self.cfg.rate_hz
+        reports: list[TickReport] = []
+        next_t = clock()
+        try:
+            while stop_event is None or not stop_event.is_set():
+                now = clock()
+                report = self.step(now)
+                reports.append(report)
+                if on_tick is not None:
+                    on_tick(report)
+                if until is not None and until(report):
+                    break
+                next_t += period
+                delay = next_t - clock()
+                if delay > 0:
+                    sleep(delay)
+                else:
+                    next_t = clock()  # overran: don't try to catch up with a burst
+        finally:
+            self.link.stop()
+        return reports
