@@ -1,0 +1,477 @@
+"""The fishaware ROS 2 nodes: thin adapters around the same core objects the runtime uses.
+
+Each node wires its publishers, subscriptions, timers and parameters in the constructor and
+keeps callbacks to "convert in, call the core, convert out". The cores are passed in (built by
+``bridge.ros.launch`` from the config), so a test can hand a node any detector or link.
+
+- ``stereo_source`` (``StereoSource``): left/right ``Image`` + ``CameraInfo``, ``/clock``.
+- ``perception`` (``Detector`` + ``StereoDepth`` + ``StereoSync``): both images in, the
+  observation cloud out.
+- ``fish_tracker`` (``FishTracker`` + ``PoseHistory``): observations and odometry in, the
+  fish cloud and markers out.
+- ``planner`` (``Planner`` + ``MissionTracker``): fish and odometry in, ``TwistStamped`` and
+  ``Path`` out.
+- ``mavlink_bridge`` (a ``VehicleLink``): ``TwistStamped`` in, ``Odometry`` out.
+- ``annotated_image``: left image and observations in, the annotated image out.
+
+Every node publishes its health (rate, processing time, counts) on ``/diagnostics`` at 1 Hz.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import cv2
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from visualization_msgs.msg import MarkerArray
+
+from bridge.ros import common, convert
+from bridge.ros.messages import fill_message
+from bridge.ros.params import ConfigParameters
+from bridge.ros.sync import StereoSync, SyncConfig
+from estimation.config import EstimationConfig
+from estimation.forecast import predict
+from estimation.pose_history import PoseHistory
+from estimation.tracker import FishTracker
+from fishaware.frames import Frame
+from fishaware.mission import MissionConfig, MissionTracker
+from fishaware.rig import StereoRigConfig, VehicleBodyConfig
+from fishaware.types import FishObservations, FishTracks, StereoFrame, VehicleState
+from perception.calibration import StereoCalibration
+from perception.depth import DepthConfig, StereoDepth
+from perception.detector import Detector
+from planner.config import PlannerConfig
+from planner.mpc import Planner
+
+
+def _now_s(node: Node) -> float:
+    return float(node.get_clock().now().nanoseconds) * 1e-9
+
+
+class _Health:
+    """A node's RateStats published as a DiagnosticArray at 1 Hz."""
+
+    def __init__(self, node: Node, name: str) -> None:
+        self.node, self.name = node, name
+        self.stats = common.RateStats()
+        self.level, self.message = 0, "ok"
+        self.extra: dict[str, str] = {}
+        self._pub = node.create_publisher(DiagnosticArray, common.DIAGNOSTICS, common.STATE_QOS)
+        node.create_timer(1.0, self.publish)
+
+    def publish(self) -> None:
+        values = {**self.stats.values(), **self.extra}
+        d = common.diagnostics(_now_s(self.node), self.name, self.level, self.message, values)
+        self._pub.publish(fill_message(DiagnosticArray(), d))
+
+
+class StereoSourceNode(Node):
+    """Publishes a recording's stereo pairs with identical stamps, camera_info and ``/clock``.
+
+    Args:
+        frames: the frames to publish (e.g. a ``StereoSource``), in order.
+        calib: calibration for camera_info (``StereoCalibration.from_rig`` for the ideal rig).
+        rate_hz: publishing rate (the recording's fps for real time), Hz.
+        publish_clock: publish each frame's stamp on ``/clock`` (sim time for the graph).
+    """
+
+    def __init__(
+        self,
+        frames: Iterator[StereoFrame],
+        calib: StereoCalibration,
+        rate_hz: float,
+        publish_clock: bool = True,
+        name: str = "stereo_source",
+    ) -> None:
+        super().__init__(name)
+        self._frames = iter(frames)
+        self.calib = calib
+        self.publish_clock = publish_clock
+        self.done = threading.Event()
+        self._left = self.create_publisher(Image, common.LEFT_IMAGE, common.IMAGE_QOS)
+        self._right = self.create_publisher(Image, common.RIGHT_IMAGE, common.IMAGE_QOS)
+        self._left_info = self.create_publisher(CameraInfo, common.LEFT_INFO, common.INFO_QOS)
+        self._right_info = self.create_publisher(CameraInfo, common.RIGHT_INFO, common.INFO_QOS)
+        self._clock = self.create_publisher(Clock, "/clock", common.STATE_QOS)
+        self.health = _Health(self, name)
+        self.create_timer(1.0 / rate_hz, self._tick)
+
+    def _tick(self) -> None:
+        if self.done.is_set():
+            return
+        frame = next(self._frames, None)
+        if frame is None:
+            self.done.set()
+            self.health.message = "recording finished"
+            return
+        t0 = time.perf_counter()
+        stamp_s = frame.stamp_s if self.publish_clock else _now_s(self)
+        if self.publish_clock:
+            clock = Clock()
+            fill_message(clock, {"clock": convert.stamp(stamp_s)})
+            self._clock.publish(clock)
+        publish_stereo(self, frame, stamp_s, self.calib)
+        self.health.stats.record(time.perf_counter() - t0)
+
+    def publish_frame(self, frame: StereoFrame, stamp_s: float) -> None:
+        """Publish one frame now (for callers that drive the source themselves)."""
+        publish_stereo(self, frame, stamp_s, self.calib)
+
+
+def camera_infos(calib: StereoCalibration, stamp_s: float) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Left and right CameraInfo dicts of a calibration (K, D, rectification R1/R2, P1/P2)."""
+    w, h = calib.image_width_px, calib.image_height_px
+    left = convert.camera_info(
+        stamp_s, convert.CAMERA_FRAME, w, h, calib.K1, calib.D1, calib.R1, calib.P1
+    )  # type: ignore[arg-type]
+    right = convert.camera_info(
+        stamp_s, convert.CAMERA_RIGHT_FRAME, w, h, calib.K2, calib.D2, calib.R2, calib.P2
+    )  # type: ignore[arg-type]
+    return left, right
+
+
+def publish_stereo(node: Any, frame: StereoFrame, stamp_s: float, calib: StereoCalibration) -> None:
+    """Publish both images of ``frame`` with the same stamp, then both camera_infos."""
+    node._left.publish(
+        fill_message(Image(), convert.image(stamp_s, convert.CAMERA_FRAME, frame.left))
+    )
+    if frame.right is not None:
+        node._right.publish(
+            fill_message(Image(), convert.image(stamp_s, convert.CAMERA_RIGHT_FRAME, frame.right))
+        )
+    left, right = camera_infos(calib, stamp_s)
+    node._left_info.publish(fill_message(CameraInfo(), left))
+    node._right_info.publish(fill_message(CameraInfo(), right))
+
+
+class PerceptionNode(Node):
+    """Pairs left/right images by stamp itself and turns each pair into fish observations.
+
+    The image path (detection on both images, stereo matching, sub-pixel disparity,
+    triangulation) stays in this process; only the observation cloud leaves it.
+
+    Args:
+        detector: finds fins in one image (``perception.detector.Detector``).
+        calib: the stereo calibration.
+        depth_cfg: SegmentDepth / BBoxDepth settings.
+        sync_cfg: how images are paired.
+    """
+
+    def __init__(
+        self,
+        detector: Detector,
+        calib: StereoCalibration,
+        depth_cfg: DepthConfig,
+        sync_cfg: SyncConfig | None = None,
+        name: str = "perception",
+    ) -> None:
+        super().__init__(name)
+        self.detector = detector
+        self.depth = StereoDepth(calib, depth_cfg)
+        self.sync_params = ConfigParameters(
+            self,
+            SyncConfig,
+            sync_cfg or SyncConfig(),
+            runtime=["max_wait_s"],
+            section="sync",
+            prefix="sync.",
+        )
+        self.sync = StereoSync(self.sync_params.value)
+        self.sync_params.on_change(self._sync_changed)
+        self._pub = self.create_publisher(PointCloud2, common.OBSERVATIONS, common.STATE_QOS)
+        self.create_subscription(Image, common.LEFT_IMAGE, self._on_left, common.IMAGE_QOS)
+        self.create_subscription(Image, common.RIGHT_IMAGE, self._on_right, common.IMAGE_QOS)
+        self.health = _Health(self, name)
+        self.mono_frames = 0
+
+    def _sync_changed(self, cfg: SyncConfig) -> None:
+        self.sync.cfg = cfg
+
+    def _on_left(self, msg: Image) -> None:
+        self._run(
+            self.sync.add_left(convert.stamp_to_s(msg.header.stamp), convert.image_array(msg))
+        )
+
+    def _on_right(self, msg: Image) -> None:
+        self._run(
+            self.sync.add_right(convert.stamp_to_s(msg.header.stamp), convert.image_array(msg))
+        )
+
+    def _run(self, frames: list[StereoFrame]) -> None:
+        for frame in frames:
+            if frame.right is None:
+                self.mono_frames += 1  # no right image: no stereo depth for this exposure
+                continue
+            t0 = time.perf_counter()
+            obs = self.process(frame)
+            self._pub.publish(fill_message(PointCloud2(), convert.observation_cloud(obs)))
+            self.health.stats.record(time.perf_counter() - t0)
+        self.health.extra = {
+            "paired": str(self.sync.paired),
+            "left_without_right": str(self.sync.left_alone),
+            "right_dropped": str(self.sync.right_dropped),
+        }
+        self.health.level = 1 if self.sync.left_alone else 0
+
+    def process(self, frame: StereoFrame) -> FishObservations:
+        """The stereo image path on one pair (the same calls the runtime makes)."""
+        assert frame.right is not None  # callers skip mono frames
+        left = self.detector.detect(frame.left, frame.stamp_s, Frame.CAM_LEFT_OPTICAL)
+        right = self.detector.detect(frame.right, frame.stamp_s, Frame.CAM_RIGHT_OPTICAL)
+        obs, _ = self.depth.process(frame.left, frame.right, left, right)
+        return obs
+
+
+class FishTrackerNode(Node):
+    """Tracks fish in world NED from observations and the vehicle poses at their stamps."""
+
+    def __init__(
+        self,
+        cfg: EstimationConfig,
+        rig: StereoRigConfig,
+        standoff_body_lengths: float,
+        name: str = "fish_tracker",
+    ) -> None:
+        super().__init__(name)
+        self.params = ConfigParameters(self, EstimationConfig, cfg, section="estimation")
+        self.declare_parameter("markers.standoff_body_lengths", float(standoff_body_lengths))
+        value = self.params.value
+        self.tracker = FishTracker(value.tracker, rig.T_body_cam())
+        self.history = PoseHistory(value.pose_history)
+        self._cloud = self.create_publisher(PointCloud2, common.FISH, common.STATE_QOS)
+        self._markers = self.create_publisher(MarkerArray, common.FISH_MARKERS, common.STATE_QOS)
+        self.create_subscription(PointCloud2, common.OBSERVATIONS, self._on_obs, common.STATE_QOS)
+        self.create_subscription(Odometry, common.ODOMETRY, self._on_odom, common.STATE_QOS)
+        self.health = _Health(self, name)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self.history.add_state(convert.vehicle_state_from_odometry(msg))
+
+    def _on_obs(self, msg: PointCloud2) -> None:
+        t0 = time.perf_counter()
+        obs = convert.observations_from_cloud(msg)
+        now_s = max(_now_s(self), obs.stamp_s)
+        tracks = self.tracker.step(obs, self.history, now_s)
+        self.publish(tracks)
+        self.health.stats.record(time.perf_counter() - t0)
+        self.health.extra = {
+            "tracks": str(len(tracks)),
+            "rejected": str(dict(self.tracker.rejected)),
+        }
+
+    def publish(self, tracks: FishTracks) -> None:
+        """Fish cloud and markers of ``tracks``."""
+        k = float(self.get_parameter("markers.standoff_body_lengths").value)
+        self._cloud.publish(fill_message(PointCloud2(), convert.fish_cloud(tracks)))
+        self._markers.publish(fill_message(MarkerArray(), convert.fish_markers(tracks, k)))
+
+
+class PlannerNode(Node):
+    """Plans at a fixed rate from the latest fish and odometry; ``k_BL`` changes at run time."""
+
+    RUNTIME = (
+        "standoff_body_lengths", "hard_min_body_lengths", "sigma_multiplier",
+        "max_speed_horizontal_m_s", "max_speed_vertical_m_s", "slowdown_start_body_lengths",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        cfg: PlannerConfig,
+        body: VehicleBodyConfig,
+        mission: MissionConfig,
+        rate_hz: float = 10.0,
+        fish_timeout_s: float = 1.0,
+        name: str = "planner",
+    ) -> None:
+        super().__init__(name)
+        self.params = ConfigParameters(self, PlannerConfig, cfg, self.RUNTIME, section="planner")
+        self.mission_cfg = mission
+        self.body = body
+        self.fish_timeout_s = fish_timeout_s
+        self.planner = Planner(self.params.value, body)
+        self.params.on_change(self._config_changed)
+        self._lock = threading.Lock()
+        self.state: VehicleState | None = None
+        self.tracks: FishTracks | None = None
+        self.mission: MissionTracker | None = None
+        self.last_result: Any = None
+        self._cmd = self.create_publisher(TwistStamped, common.CMD_VEL, common.COMMAND_QOS)
+        self._path = self.create_publisher(Path, common.PLAN, common.STATE_QOS)
+        self.create_subscription(PointCloud2, common.FISH, self._on_fish, common.STATE_QOS)
+        self.create_subscription(Odometry, common.ODOMETRY, self._on_odom, common.STATE_QOS)
+        self.health = _Health(self, name)
+        self.create_timer(1.0 / rate_hz, self._tick)
+
+    def _config_changed(self, cfg: PlannerConfig) -> None:
+        with self._lock:  # the next tick plans with the new standoff
+            self.planner = Planner(cfg, self.body)
+
+    def _on_fish(self, msg: PointCloud2) -> None:
+        self.tracks = convert.tracks_from_fish_cloud(msg)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self.state = convert.vehicle_state_from_odometry(msg)
+        if self.mission is None:
+            self.mission = MissionTracker(
+                self.mission_cfg, self.state.position_m, self.state.stamp_s, self.state.yaw_rad
+            )
+
+    def _tick(self) -> None:
+        state, mission = self.state, self.mission
+        if state is None or mission is None:
+            self.health.message = "waiting for odometry"
+            return
+        now_s = max(_now_s(self), state.stamp_s)
+        t0 = time.perf_counter()
+        with self._lock:
+            planner = self.planner
+        times = planner.horizon_times(now_s)
+        tracks = self.tracks
+        if tracks is None or now_s - tracks.stamp_s > self.fish_timeout_s:
+            tracks = FishTracks.empty(now_s) if tracks is None else tracks
+            self.health.level, self.health.message = 1, "no fresh fish tracks"
+        else:
+            self.health.level, self.health.message = 0, "ok"
+        forecast = predict(tracks, np.maximum(times, tracks.stamp_s))
+        ref = mission.reference(
+            state.position_m, now_s, times, planner.speed_scale(state, forecast, now_s)
+        )
+        result = planner.solve(state, forecast, ref, now_s)
+        self.last_result = result
+        self._cmd.publish(
+            fill_message(TwistStamped(), convert.twist_stamped(result.command, state.yaw_rad))
+        )
+        yaw = np.full(len(result.times_s), state.yaw_rad)
+        self._path.publish(fill_message(Path(), convert.path(now_s, result.path, yaw)))
+        self.health.stats.record(time.perf_counter() - t0)
+        self.health.extra = {
+            "status": result.status.value,
+            "solve_ms": f"{1e3 * result.solve_time_s:.1f}",
+            "k_BL": f"{planner.cfg.standoff_body_lengths:g}",
+            "min_clearance_bl": f"{result.min_clearance_bl:.2f}",
+            "progress": f"{mission.progress:.3f}",
+        }
+
+
+class MavlinkBridgeNode(Node):
+    """Odometry from the vehicle link's telemetry; commands from ``cmd_vel`` to the link.
+
+    Args:
+        link: a connected ``bridge.mavlink.link.VehicleLink`` (live, simulated or replay).
+        rate_hz: odometry rate, Hz.
+        max_age_s: telemetry older than this is not published, s.
+        command_timeout_s: no command for this long sends one stop, s.
+    """
+
+    def __init__(
+        self,
+        link: Any,
+        rate_hz: float = 20.0,
+        max_age_s: float = 0.5,
+        command_timeout_s: float = 0.5,
+        name: str = "mavlink_bridge",
+    ) -> None:
+        super().__init__(name)
+        self.link = link
+        self.max_age_s = max_age_s
+        self.command_timeout_s = command_timeout_s
+        self._last_cmd_wall = -np.inf
+        self._stopped = True
+        self._odom = self.create_publisher(Odometry, common.ODOMETRY, common.STATE_QOS)
+        self.create_subscription(TwistStamped, common.CMD_VEL, self._on_cmd, common.COMMAND_QOS)
+        self.health = _Health(self, name)
+        self.create_timer(1.0 / rate_hz, self._tick)
+        self.commands = 0
+
+    def _on_cmd(self, msg: TwistStamped) -> None:
+        self.link.send_velocity(convert.velocity_command_from_twist(msg, "ros"))
+        self._last_cmd_wall = time.monotonic()
+        self._stopped = False
+        self.commands += 1
+
+    def _tick(self) -> None:
+        t0 = time.perf_counter()
+        if not self._stopped and time.monotonic() - self._last_cmd_wall > self.command_timeout_s:
+            self.link.stop()
+            self._stopped = True
+        state = self.link.latest_state(self.max_age_s)
+        if state is None:
+            self.health.level, self.health.message = 2, "no fresh telemetry"
+            return
+        self._odom.publish(fill_message(Odometry(), convert.odometry(state)))
+        self.health.level, self.health.message = 0, f"{state.mode} armed={state.armed}"
+        self.health.stats.record(time.perf_counter() - t0)
+        self.health.extra = {"commands": str(self.commands), "mode": state.mode}
+
+
+class AnnotatedImageNode(Node):
+    """The paper's DepthPlotter: the left image with each fin's position and range drawn."""
+
+    def __init__(self, name: str = "annotated_image") -> None:
+        super().__init__(name)
+        self._K: np.ndarray | None = None
+        self._obs: dict[int, FishObservations] = {}
+        self._images: dict[int, Image] = {}
+        self._pub = self.create_publisher(Image, common.ANNOTATED, common.IMAGE_QOS)
+        self.create_subscription(CameraInfo, common.LEFT_INFO, self._on_info, common.INFO_QOS)
+        self.create_subscription(Image, common.LEFT_IMAGE, self._on_image, common.IMAGE_QOS)
+        self.create_subscription(PointCloud2, common.OBSERVATIONS, self._on_obs, common.STATE_QOS)
+        self.health = _Health(self, name)
+
+    @staticmethod
+    def _key(stamp: TimeMsg) -> int:
+        return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+    def _on_info(self, msg: CameraInfo) -> None:
+        self._K = np.asarray(msg.p, dtype=float).reshape(3, 4)[:, :3]
+
+    def _on_image(self, msg: Image) -> None:
+        key = self._key(msg.header.stamp)
+        self._images[key] = msg
+        self._draw(key)
+        for k in sorted(self._images)[:-4]:
+            del self._images[k]
+
+    def _on_obs(self, msg: PointCloud2) -> None:
+        key = self._key(msg.header.stamp)
+        self._obs[key] = convert.observations_from_cloud(msg)
+        self._draw(key)
+        for k in sorted(self._obs)[:-4]:
+            del self._obs[k]
+
+    def _draw(self, key: int) -> None:
+        if key not in self._images or key not in self._obs or self._K is None:
+            return
+        t0 = time.perf_counter()
+        msg, obs = self._images.pop(key), self._obs.pop(key)
+        img = np.array(convert.image_array(msg))
+        if img.ndim == 2:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        annotate(img, obs, self._K)
+        d = convert.image(convert.stamp_to_s(msg.header.stamp), msg.header.frame_id, img)
+        self._pub.publish(fill_message(Image(), d))
+        self.health.stats.record(time.perf_counter() - t0)
+
+
+def annotate(img: np.ndarray, obs: FishObservations, K: np.ndarray) -> np.ndarray:
+    """Draw each fin (rectified projection with ``K``) and its range in metres onto ``img``."""
+    scale = max(1, img.shape[1] // 640)
+    for p in obs.position_m:
+        if not np.all(np.isfinite(p)) or p[2] <= 0:
+            continue
+        u, v, w = K @ p
+        c = (round(float(u / w)), round(float(v / w)))
+        cv2.circle(img, c, 6 * scale, (0, 255, 255), 2 * scale)
+        cv2.putText(img, f"{np.linalg.norm(p):.2f} m", (c[0] + 8 * scale, c[1]),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 255, 255), scale)  # fmt: skip
+    return img
