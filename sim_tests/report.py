@@ -1,0 +1,190 @@
+"""Plots (PNG, matplotlib Agg) and the short ``report.md`` of a simulated run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import LogNorm
+
+from sim_tests.runner import RunResult
+
+PLOTS = ("top_view.png", "clearance.png", "distance_histogram.png")
+
+
+def _top_view(res: RunResult, path: Path) -> None:
+    rec, cfg = res.recorder, res.world.cfg
+    fig, ax = plt.subplots(figsize=(7.5, 7.0), dpi=110)
+    dens = rec.density_fish_s / max(rec.recorded_s, 1e-9)  # mean fish per cell
+    cell = (rec.density_edges_n[1] - rec.density_edges_n[0]) * (
+        rec.density_edges_e[1] - rec.density_edges_e[0]
+    )
+    dens = dens / cell
+    pos = dens[dens > 0]
+    if len(pos):
+        im = ax.pcolormesh(
+            rec.density_edges_e,
+            rec.density_edges_n,
+            np.where(dens > 0, dens, np.nan),
+            cmap="Blues",
+            norm=LogNorm(vmin=max(pos.min(), pos.max() * 1e-3), vmax=pos.max()),
+            shading="flat",
+        )
+        fig.colorbar(im, ax=ax, shrink=0.8, label="mean fish per m² (all depths)")
+    c, R = cfg.pen.centre_m, cfg.pen.radius_m
+    a = np.linspace(0, 2 * np.pi, 361)
+    ax.plot(c[1] + R * np.sin(a), c[0] + R * np.cos(a), color="0.3", lw=1.5, label="net")
+    track = np.asarray(rec.path_m)
+    if len(track):
+        ax.plot(track[:, 1], track[:, 0], color="crimson", lw=2.0, label="vehicle path")
+        ax.plot(track[0, 1], track[0, 0], "o", color="crimson", ms=7, label="start")
+        ax.plot(track[-1, 1], track[-1, 0], "s", color="crimson", ms=7, mfc="white", label="end")
+    for oc in cfg.objects:
+        ax.plot(
+            oc.position_m[1],
+            oc.position_m[0],
+            "^",
+            color="orange" if oc.colour == "yellow" else "0.5",
+            mec="k",
+            ms=9,
+            label=f"object {oc.name}",
+        )
+    s = res.world.school
+    ax.scatter(s.centre_m[:, 1], s.centre_m[:, 0], s=3, color="k", alpha=0.5, label="fish (end)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_title(f"{cfg.name}: top view, fish density over the run")
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _clearance(res: RunResult, path: Path) -> None:
+    rec, m = res.recorder, res.world.cfg.metrics
+    t = np.asarray(rec.t_s)
+    clear = np.asarray(rec.min_clearance_bl)
+    fig, ax = plt.subplots(figsize=(9.0, 4.2), dpi=110)
+    ax.plot(t, clear, color="tab:blue", lw=1.3, label="closest fish (hull to body)")
+    ax.axhline(m.standoff_bl, color="tab:green", ls="--", label=f"standoff {m.standoff_bl:g} BL")
+    ax.axhline(m.hard_min_bl, color="tab:red", ls=":", label=f"hard minimum {m.hard_min_bl:g} BL")
+    finite = clear[np.isfinite(clear)]
+    top = max(2.0 * m.standoff_bl, float(np.percentile(finite, 95)) if len(finite) else 1.0)
+    ax.set_ylim(0.0, top)
+    ax.set_xlabel("sim time (s)")
+    ax.set_ylabel("clearance (body lengths)")
+    ax2 = ax.twinx()
+    ax2.fill_between(t, rec.fish_within_standoff, step="pre", color="tab:orange", alpha=0.25)
+    ax2.set_ylabel("fish inside the standoff", color="tab:orange")
+    ax2.set_ylim(0, max(1.0, 1.1 * max(rec.fish_within_standoff, default=0)))
+    ax.set_title("Clearance to the nearest fish over time")
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _histogram(res: RunResult, path: Path) -> None:
+    rec, m = res.recorder, res.world.cfg.metrics
+    e = rec.hist_edges_bl
+    fig, ax = plt.subplots(figsize=(8.0, 4.2), dpi=110)
+    ax.bar(
+        e[:-1],
+        rec.hist_fish_s,
+        width=np.diff(e),
+        align="edge",
+        color="tab:blue",
+        edgecolor="white",
+        lw=0.3,
+    )
+    ax.axvline(m.standoff_bl, color="tab:green", ls="--", label=f"standoff {m.standoff_bl:g} BL")
+    ax.axvline(m.hard_min_bl, color="tab:red", ls=":", label=f"hard minimum {m.hard_min_bl:g} BL")
+    ax.set_xlabel("fish-vehicle distance, hull to body (body lengths)")
+    ax.set_ylabel("fish-seconds")
+    ax.set_xlim(0, e[-1])
+    ax.set_title(f"Distances of fish within {e[-1]:g} BL of the vehicle")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return "n/a" if v is None else str(v)
+
+
+def write_run(res: RunResult, out_dir: Path, plots: bool = True) -> None:
+    """Write ``metrics.json``, ``report.md`` and (optionally) the plots into ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    m = res.metrics
+    (out_dir / "metrics.json").write_text(json.dumps(m, indent=2) + "\n", encoding="utf-8")
+    if plots:
+        _top_view(res, out_dir / PLOTS[0])
+        _clearance(res, out_dir / PLOTS[1])
+        _histogram(res, out_dir / PLOTS[2])
+    cfg = res.world.cfg
+    keys = [
+        "duration_s",
+        "n_fish",
+        "min_clearance_body_lengths",
+        "min_clearance_m",
+        "median_clearance_body_lengths",
+        "time_below_standoff_fraction",
+        "time_below_hard_min_fraction",
+        "fish_within_standoff_mean",
+        "startle_events",
+        "startled_fish",
+        "task_progress",
+        "mission_complete",
+        "path_length_m",
+        "mean_speed_m_s",
+        "sim_real_time_factor",
+    ]
+    lines = [
+        f"# Simulated run: {cfg.name} (seed {m['seed']})",
+        "",
+        cfg.description,
+        "",
+        f"Controller: **{cfg.controller}** (the fish-unaware baseline flies the mission "
+        "reference and ignores the fish). Clearance is hull circle to the nearest point of a "
+        "fish body, in that fish's body lengths; the standoff is "
+        f"{cfg.metrics.standoff_bl:g} BL.",
+        "",
+        "| metric | value |",
+        "|---|---|",
+        *[f"| {k} | {_fmt(m[k])} |" for k in keys],
+        "",
+    ]
+    if m["objects"]:
+        lines += [
+            "| object | closest fish mean ± sd (m) | in BL | preferred (BL) |",
+            "|---|---|---|---|",
+            *[
+                f"| {o['name']} | {_fmt(o['closest_fish_mean_m'])} ± "
+                f"{_fmt(o['closest_fish_sd_m'])} | {_fmt(o['closest_fish_mean_body_lengths'])} "
+                f"| {_fmt(o['preferred_distance_body_lengths'])} |"
+                for o in m["objects"]
+            ],
+            "",
+        ]
+    if m["observation"]["frames"]:
+        o = m["observation"]
+        lines += [
+            f"Camera model ({o['frames']} frames): {o['fins_in_view_mean']:.2f} fins in view, "
+            f"{o['true_detections_left_mean']:.2f} detected left (recall "
+            f"{o['recall_left']:.2f}), {o['stereo_pairs_mean']:.2f} seen in both images, "
+            f"{o['false_detections_left_mean']:.2f} false positives per frame.",
+            "",
+        ]
+    if plots:
+        lines += [f"![{p[:-4]}]({p})" for p in PLOTS] + [""]
+    (out_dir / "report.md").write_text("\n".join(lines), encoding="utf-8")
