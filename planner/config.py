@@ -75,12 +75,14 @@ class PlannerConfig:
     back_away_speed_m_s: float = spec(0.3, 0.0, 2.0, "speed of the back-away fallback, m/s")
 
     # Solver.
-    max_scp_iterations: int = spec(3, 1, 50, "QP solves per tick (sequential convex programming)")
+    max_scp_iterations: int = spec(
+        1, 1, 50, "QP solves per tick (1: real-time iteration, the plan converges across ticks)"
+    )
     scp_tolerance_m: float = spec(0.005, 1e-6, 1.0, "SCP stops when the plan moves less than this")
     time_budget_s: float = spec(0.08, 0.0, 10.0, "over this solve time the plan is discarded, s")
     verify_tolerance_m: float = spec(0.005, 0.0, 1.0, "allowed hard-minimum shortfall in checks, m")
-    osqp_eps_abs: float = spec(1e-5, 1e-10, 1e-1, "OSQP absolute tolerance")
-    osqp_eps_rel: float = spec(1e-5, 1e-10, 1e-1, "OSQP relative tolerance")
+    osqp_eps_abs: float = spec(1e-4, 1e-10, 1e-1, "OSQP absolute tolerance")
+    osqp_eps_rel: float = spec(1e-4, 1e-10, 1e-1, "OSQP relative tolerance")
     osqp_max_iter: int = spec(4000, 10, 1000000, "OSQP iteration limit")
     osqp_polish: bool = spec(True, doc="OSQP solution polishing (exact active set)")
 

@@ -5,12 +5,9 @@ constraint ``|p - f| >= d`` is replaced by ``n . (p - f) >= d`` with ``n = d|p -
 ``p_bar`` (casadi derives the Jacobian from the distance expression). Every point of that
 half-space is at least ``d`` from ``f`` (Cauchy-Schwarz), so the convexified plan is safe.
 
-Tie-break: a plan heading straight at a fish sees ``n`` pointing back along its path, and the
-half-space only lets it stop in front of the fish. When ``n`` lies within 60 deg of straight
-back along the horizontal travel direction ``t``, it is turned to the 60 deg cone's edge on the
-side the point already lies (starboard when exactly on the line). The turned ``n`` is still a
-unit vector, so the half-space stays safe; it equals the true gradient once the plan has swung
-past 60 deg, so at the point of closest approach the standoff is met exactly.
+No tie-break is needed for a fish straight ahead: ``planner.detour`` moves the reference
+around it first, so the gradient is used as it is and a converged SCP plan is a KKT point of
+the exact problem (the tests compare it with IPOPT).
 """
 
 from __future__ import annotations
@@ -23,8 +20,6 @@ import numpy as np
 from fishaware.frames import FloatArray
 from fishaware.types import MissionReference
 from planner.config import PlannerConfig
-
-_TIE_BREAK_RAD = np.deg2rad(60.0)
 
 
 @lru_cache(maxsize=64)
@@ -60,28 +55,18 @@ def travel_directions(reference: MissionReference, position_m: FloatArray) -> Fl
     return out
 
 
-def fish_normals(p_lin_m: FloatArray, fish_m: FloatArray, travel: FloatArray) -> FloatArray:
-    """(k, H, 3) unit normals for k fish at (k, H, 3) around the plan points (H, 3)."""
+def fish_normals(p_lin_m: FloatArray, fish_m: FloatArray) -> FloatArray:
+    """(k, H, 3) unit normals for k fish at (k, H, 3) around the plan points (H, 3).
+
+    A plan point exactly at a fish's centre has no gradient; it gets "up" (towards the surface).
+    """
     k, H = fish_m.shape[:2]
     if k == 0:
         return np.zeros((0, H, 3))
     P = np.broadcast_to(p_lin_m[None], (k, H, 3)).reshape(-1, 3)
     d, n = distance_and_normal(np.ascontiguousarray(P), fish_m.reshape(-1, 3))
-    degenerate = d < 1e-6
-    n[degenerate] = np.array([0.0, 0.0, -1.0])
-    n = n.reshape(k, H, 3)
-    t = np.broadcast_to(travel[None], (k, H, 2))
-    along = np.einsum("ikj,ikj->ik", n[..., :2], t)
-    moving = np.linalg.norm(t, axis=2) > 0.5
-    turn = moving & (along < -np.cos(_TIE_BREAK_RAD))
-    if np.any(turn):
-        perp = np.stack([-t[..., 1], t[..., 0]], axis=-1)  # starboard of t in NED
-        side = np.einsum("ikj,ikj->ik", n[..., :2], perp)
-        sign = np.where(side < -1e-9, -1.0, 1.0)
-        turned = -np.cos(_TIE_BREAK_RAD) * t + np.sin(_TIE_BREAK_RAD) * sign[..., None] * perp
-        n[turn, :2] = turned[turn]
-        n[turn, 2] = 0.0
-    return n
+    n[d < 1e-6] = np.array([0.0, 0.0, -1.0])
+    return n.reshape(k, H, 3)
 
 
 def net_normals(p_lin_m: FloatArray, cfg: PlannerConfig) -> FloatArray:

@@ -26,10 +26,11 @@ from planner.fallback import safe_command
 from planner.fish import check_forecast, select_fish, speed_scale, standoff_m
 from planner.linearise import fish_normals, net_normals, travel_directions
 from planner.model import NU, NX, pack_theta, planning_model
+from planner.problem import MPCProblem
 from planner.qp import MPCQP
 
 #: Fish-slot buckets: the QP for k fish uses the smallest bucket >= k (each built once, lazily).
-SLOT_BUCKETS = (0, 4, 8, 16, 32, 64, 128, 256, 500)
+SLOT_BUCKETS = (0, 2, 4, 6, 8, 12, 16, 24, 32, 40, 50, 64, 96, 128, 192, 256, 384, 500)
 
 
 class PlanStatus(Enum):
@@ -118,6 +119,8 @@ class Planner:
         self._qps: dict[int, MPCQP] = {}
         self._prev: tuple[FloatArray, FloatArray, FloatArray] | None = None  # times, X, U
         self._u_prev = np.zeros(NU)
+        self.last_problem: MPCProblem | None = None
+        self.last_initial_guess: tuple[FloatArray, FloatArray] | None = None
         self.reach_speed_m_s = float(
             np.hypot(cfg.max_speed_horizontal_m_s, cfg.max_speed_vertical_m_s)
         )
@@ -183,14 +186,15 @@ class Planner:
         travel = travel_directions(reference, x0[:3])
         p_ref = shape_reference(reference.position_m, travel, x0[:3], F, ds)
         theta = pack_theta(self._u_prev, p_ref, yaw_ref, reference.velocity_m_s)
-        self.last_theta = theta
         q_track = self.model.q(theta)
-        X_lin, U_lin = self._initial_guess(times, x0)
         cap = cfg.max_speed_horizontal_m_s * scale
+        self.last_problem = MPCProblem(x0, theta, F, ds, dh, cap, self.r_vehicle_m)
+        X_lin, U_lin = self._initial_guess(times, x0)
+        self.last_initial_guess = (X_lin.copy(), U_lin.copy())
         converged = False
         iters = 0
         while True:
-            normals = fish_normals(X_lin[:, :3], F, travel)
+            normals = fish_normals(X_lin[:, :3], F)
             qp.update(x0, q_track, cap, net_normals(X_lin[:, :3], cfg), normals, F, ds, dh)
             qp.warm_start(qp.pack(X_lin, U_lin))
             sol = qp.solve()

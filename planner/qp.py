@@ -12,12 +12,12 @@ vertical / yaw rate   ``|v_down| <= v_max``, ``|yaw_rate| <= r_max``            
 acceleration (4H)     ``|u| <= a_max`` per axis                                 no
 depth (2H)            ``down + s_depth >= min``, ``down - s_depth <= max``      no
 net (H)               ``n_k . (p_xy - c) - s_net <= R - margin - r_vehicle``    values
-fish soft (slots*H)   ``n_ik . (p_k - f_ik) + s_ik >= d_soft_ik``               values
-fish hard (slots*H)   ``n_ik . (p_k - f_ik) >= d_hard_i``                       values
-slack (slots*H + 2H)  ``s >= 0``                                                no
+fish (slots*H)        ``n_ik . (p_k - f_ik) + s_ik >= d_soft_ik``               values
+slack (slots*H + 2H)  ``0 <= s_ik <= d_soft_ik - d_hard_i``, ``s_net, s_depth >= 0``  bounds
 ====================  =======================================================  ===========
 
-``n`` are unit normals from the linearisation point; the fish half-spaces are conservative (a
+The hard minimum needs no rows of its own: capping each fish slack at ``d_soft - d_hard`` makes
+the soft row imply ``n . (p - f) >= d_hard``. ``n`` are unit normals from the linearisation point; the fish half-spaces are conservative (a
 point in one is outside the ball), the net half-space is the tangent of a convex set. Unused
 fish slots keep their entries in the sparsity pattern with value 0 and open bounds, so one
 structure serves every fish count up to ``n_slots``. OSQP (1.x) takes ``Ax`` in the CSC order of
@@ -170,15 +170,7 @@ class MPCQP:
                 lo.append(-INF)
                 hi.append(INF)
                 row += 1
-        self._rows_hard = row
-        self._hard_idx = np.empty((n_slots, H, 3), dtype=np.int64)
-        for i in range(n_slots):
-            for k in range(H):
-                for j in range(3):
-                    self._hard_idx[i, k, j] = add(row, xi(k, j), 1.0)
-                lo.append(-INF)
-                hi.append(INF)
-                row += 1
+        self._rows_slack = row
         for col in range(self.off_s, self.n):
             add(row, col, 1.0)
             lo.append(0.0)
@@ -257,15 +249,14 @@ class MPCQP:
         r_eff = self.cfg.pen_radius_m - self.cfg.net_margin_m - self.r_vehicle_m
         hi[self._rows_net : self._rows_net + H] = r_eff + net_normal @ c
         vals[self._soft_idx] = 0.0
-        vals[self._hard_idx] = 0.0
         if k_fish:
             vals[self._soft_idx[:k_fish]] = fish_normal
-            vals[self._hard_idx[:k_fish]] = fish_normal
             nf = np.einsum("ikj,ikj->ik", fish_normal, fish_pos_m)
             s0 = self._rows_soft
             lo[s0 : s0 + k_fish * H] = (d_soft_m + nf).ravel()
-            h0 = self._rows_hard
-            lo[h0 : h0 + k_fish * H] = (d_hard_m[:, None] + nf).ravel()
+            # The hard minimum: the slack may not exceed d_soft - d_hard, so n.(p - f) >= d_hard.
+            r0 = self._rows_slack
+            hi[r0 : r0 + k_fish * H] = np.maximum(d_soft_m - d_hard_m[:, None], 0.0).ravel()
         q = np.concatenate([q_track, self._q_slack])
         self._solver.update(q=q, l=lo, u=hi, Ax=vals[self._order])
 

@@ -1,0 +1,63 @@
+"""One tick's MPC problem as numbers, and how good a plan is for it (cost, violations).
+
+The QP (``planner.qp``) and the reference NLP (``planner.reference_nlp``) solve the same
+``MPCProblem``; ``exact_cost`` and ``violations`` judge either answer on the exact, non-convex
+problem, so the two can be compared fairly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fishaware.frames import FloatArray
+from planner.config import PlannerConfig
+from planner.model import PlanningModel
+
+
+@dataclass(frozen=True, slots=True)
+class MPCProblem:
+    """The numbers of one planner tick: what the QP and the NLP both solve.
+
+    Attributes:
+        x0: (8,) current state.
+        theta: tracking-cost parameters (see ``planner.model``).
+        fish_m: (k, H, 3) predicted positions of the constrained fish, world NED, m.
+        d_soft_m: (k, H) soft standoffs, m.
+        d_hard_m: (k,) hard minima, m.
+        speed_cap_m_s: horizontal speed limit after the slowdown, m/s.
+        r_vehicle_m: hull radius, m.
+    """
+
+    x0: FloatArray
+    theta: FloatArray
+    fish_m: FloatArray
+    d_soft_m: FloatArray
+    d_hard_m: FloatArray
+    speed_cap_m_s: float
+    r_vehicle_m: float
+
+
+def violations(cfg: PlannerConfig, problem: MPCProblem, X: FloatArray) -> dict[str, FloatArray]:
+    """Shortfall of each constraint family at the plan ``X`` (H, 8), m (<= 0 means satisfied)."""
+    p = X[:, :3]
+    dist = np.linalg.norm(problem.fish_m - p[None], axis=2)
+    r_eff = cfg.pen_radius_m - cfg.net_margin_m - problem.r_vehicle_m
+    r_h = np.linalg.norm(p[:, :2] - np.asarray(cfg.pen_centre_m), axis=1)
+    return {
+        "soft": problem.d_soft_m - dist,
+        "hard": problem.d_hard_m[:, None] - dist,
+        "net": r_h - r_eff,
+        "depth": np.maximum(cfg.min_depth_m - p[:, 2], p[:, 2] - cfg.max_depth_m),
+    }
+
+
+def exact_cost(model: PlanningModel, problem: MPCProblem, X: FloatArray, U: FloatArray) -> float:
+    """The NLP objective at ``(X, U)``, each slack at its exact minimum ``max(0, shortfall)``."""
+    cfg = model.cfg
+    w = np.concatenate([np.ravel(X), np.ravel(U)])
+    J = float(model.tracking_cost(w, problem.theta))
+    v = violations(cfg, problem, X)
+    s = np.concatenate([np.maximum(v[k], 0.0).ravel() for k in ("soft", "net", "depth")])
+    return J + cfg.slack_linear_weight * float(s.sum()) + cfg.slack_quadratic_weight * float(s @ s)
