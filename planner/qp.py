@@ -1,27 +1,28 @@
 """One horizon's convexified MPC problem as a sparse OSQP QP: structure built once, numbers updated.
 
-Variables ``z = [x_1..x_H (8H), u_0..u_{H-1} (4H), s_fish (n_slots * H), s_net (H), s_depth (H)]``.
-Rows, in order:
+Variables ``z = [x_1..x_H (8H), u_0..u_{H-1} (4H), s_fish (slots * H), s_net (H), s_depth (H)]``.
+Rows, in order (what changes each tick in the last column):
 
-====================  =======================================================  ===========
-block                 row                                                      changes
-====================  =======================================================  ===========
-dynamics (8H)         ``x_{k+1} - A x_k - B u_k = 0`` (``= A x_0`` at k = 0)     bounds
-horizontal speed (4H)  ``|c_j . v_xy| <= b`` for 4 directions (an octagon)      bounds
-vertical / yaw rate   ``|v_down| <= v_max``, ``|yaw_rate| <= r_max``            no
-acceleration (4H)     ``|u| <= a_max`` per axis                                 no
-depth (2H)            ``down + s_depth >= min``, ``down - s_depth <= max``      no
-net (H)               ``n_k . (p_xy - c) - s_net <= R - margin - r_vehicle``    values
-fish (slots*H)        ``n_ik . (p_k - f_ik) + s_ik >= d_soft_ik``               values
-slack (slots*H + 2H)  ``0 <= s_ik <= d_soft_ik - d_hard_i``, ``s_net, s_depth >= 0``  bounds
-====================  =======================================================  ===========
+=====================  =========================================================  ======
+block                  row                                                        change
+=====================  =========================================================  ======
+dynamics (8H)          ``x_{k+1} - A x_k - B u_k = 0`` (``= A x_0`` at k = 0)      bounds
+horizontal speed (4H)  ``|c_j . v_xy| <= b``, 4 directions (an octagon)           bounds
+vertical, yaw rate     ``|v_down| <= v_max``, ``|yaw_rate| <= r_max``             no
+acceleration (4H)      ``|u| <= a_max`` per axis                                  no
+depth (2H)             ``down + s_depth >= min``, ``down - s_depth <= max``       no
+net (H)                ``n_k . (p_xy - c) - s_net <= R - margin - r_vehicle``     values
+fish (slots * H)       ``n_ik . (p_k - f_ik) + s_ik >= d_soft_ik``                values
+slack (slots*H + 2H)   ``0 <= s_ik <= d_soft_ik - d_hard_i``; ``s_net, s_depth >= 0``  bounds
+=====================  =========================================================  ======
 
 The hard minimum needs no rows of its own: capping each fish slack at ``d_soft - d_hard`` makes
-the soft row imply ``n . (p - f) >= d_hard``. ``n`` are unit normals from the linearisation point; the fish half-spaces are conservative (a
-point in one is outside the ball), the net half-space is the tangent of a convex set. Unused
-fish slots keep their entries in the sparsity pattern with value 0 and open bounds, so one
-structure serves every fish count up to ``n_slots``. OSQP (1.x) takes ``Ax`` in the CSC order of
-the matrix given at setup; ``_order`` maps our entry list to that order.
+the soft row imply ``n . (p - f) >= d_hard``. ``n`` are unit normals at the linearisation point:
+the fish half-spaces are conservative (a point in one is outside the ball), the net half-space
+is the tangent of a convex set. Unused fish slots keep their entries in the sparsity pattern
+with value 0 and open bounds, so one structure serves every fish count up to ``slots``. OSQP
+(1.x) takes ``Ax`` in the CSC order of the matrix given at setup; ``_order`` maps our entry
+list to that order.
 """
 
 from __future__ import annotations
