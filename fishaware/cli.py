@@ -17,6 +17,11 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("sim_tests.cli_sim", "run a simulated scenario and write metrics, report and plots"),
     "ros": ("bridge.ros.launch", "ROS 2 Jazzy node graph: `fishaware ros launch [--sim]`"),
+    "sim-autopilot": (
+        "sim_tests.autopilot.cli",
+        "serve a simulated ArduSub over MAVLink for any GCS",
+    ),
+    "preflight": ("bridge.mavlink.preflight", "check an ArduSub vehicle is ready to be commanded"),
 }
 
 

@@ -40,11 +40,23 @@ log = logging.getLogger("fishaware.mavlink")
 MASK_VELOCITY_YAW_RATE = 0x05C7
 """type_mask: use vx, vy, vz and yaw_rate; ignore position, acceleration and yaw."""
 FRAME_LOCAL_NED = 1
-TELEMETRY_IDS = {"SYS_STATUS": 1, "ATTITUDE": 30, "LOCAL_POSITION_NED": 32,
-                 "GLOBAL_POSITION_INT": 33, "VFR_HUD": 74}  # fmt: skip
+TELEMETRY_IDS = {
+    "SYS_STATUS": 1,
+    "ATTITUDE": 30,
+    "LOCAL_POSITION_NED": 32,
+    "GLOBAL_POSITION_INT": 33,
+    "VFR_HUD": 74,
+}
 _STICK_MODES = frozenset({"ALT_HOLD", "STABILIZE", "MANUAL", "POSHOLD"})
-_RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
-            4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}  # fmt: skip
+_RESULTS = {
+    0: "ACCEPTED",
+    1: "TEMPORARILY_REJECTED",
+    2: "DENIED",
+    3: "UNSUPPORTED",
+    4: "FAILED",
+    5: "IN_PROGRESS",
+    6: "CANCELLED",
+}
 
 
 def open_connection(url: str, cfg: MavlinkConfig, key: bytes | None) -> Any:
@@ -400,9 +412,11 @@ class ArduSubLink:
         )
         self._ack_ok(result, f"mode {mode}", hint)
         self._wait_heartbeat(
-            lambda: self.telemetry.heartbeat.custom_mode == number, t0, f"mode {mode}",
+            lambda: self.telemetry.heartbeat.custom_mode == number,
+            t0,
+            f"mode {mode}",
             timeout_s or self.cfg.confirm_timeout_s,
-        )  # fmt: skip
+        )
 
     def engage(self, timeout_s: float | None = None) -> CommandPath:
         """Pick the command path, switch to its mode, zero the command and arm.
@@ -454,11 +468,24 @@ class ArduSubLink:
             boot_ms = int((now - self._t0) * 1000) & 0xFFFFFFFF
             return self._send(
                 mav.MAVLink_set_position_target_local_ned_message(
-                    boot_ms, self.cfg.target_sysid, self.cfg.target_compid, frame,
-                    MASK_VELOCITY_YAW_RATE, 0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0, 0.0,
+                    boot_ms,
+                    self.cfg.target_sysid,
+                    self.cfg.target_compid,
+                    frame,
+                    MASK_VELOCITY_YAW_RATE,
+                    0.0,
+                    0.0,
+                    0.0,
+                    vx,
+                    vy,
+                    vz,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
                     float(cmd.yaw_rate_rad_s),
                 )
-            )  # fmt: skip
+            )
         if path == CommandPath.MANUAL_CONTROL:
             body = cmd.in_body(self.telemetry.rpy_rad[2]).velocity_m_s
             sticks = velocity_to_sticks(body, cmd.yaw_rate_rad_s, self.cfg.sticks)
@@ -492,8 +519,11 @@ class ArduSubLink:
             raise LinkError(f"{self.url}: autopilot not heard recently; cannot read {name}")
         t0 = self.now()
         for _ in range(2):
-            self._send(mav.MAVLink_param_request_read_message(
-                self.cfg.target_sysid, self.cfg.target_compid, name.encode(), -1))  # fmt: skip
+            self._send(
+                mav.MAVLink_param_request_read_message(
+                    self.cfg.target_sysid, self.cfg.target_compid, name.encode(), -1
+                )
+            )
             with self._cv:
                 if self._cv.wait_for(
                     lambda: name in self.params and self.params[name][1] >= t0, timeout_s / 2
@@ -510,9 +540,13 @@ class ArduSubLink:
         self._send(msg)
         with self._cv:
             ok = self._cv.wait_for(
-                lambda: name in self.params and self.params[name][1] >= t0
-                and abs(self.params[name][0] - value) < 1e-3, timeout_s,
-            )  # fmt: skip
+                lambda: (
+                    name in self.params
+                    and self.params[name][1] >= t0
+                    and abs(self.params[name][0] - value) < 1e-3
+                ),
+                timeout_s,
+            )
         if not ok:
             raise LinkError(f"{self.url}: expected PARAM_VALUE {name}={value:g}, found none")
 
@@ -530,6 +564,14 @@ class ArduSubLink:
         """Link health counters."""
         n = self._n
         return LinkStatus(
-            self.url, self._heard_recently(self.now()), self._last_heard, n["losses"],
-            n["reconnects"], n["reopens"], n["rejected"], n["bad"], n["withheld"], self.replay,
-        )  # fmt: skip
+            self.url,
+            self._heard_recently(self.now()),
+            self._last_heard,
+            n["losses"],
+            n["reconnects"],
+            n["reopens"],
+            n["rejected"],
+            n["bad"],
+            n["withheld"],
+            self.replay,
+        )

@@ -17,9 +17,18 @@ from fishaware.pose import Pose
 from fishaware.types import VehicleState
 
 SUB_MODES: dict[int, str] = {
-    0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 7: "CIRCLE",
-    9: "SURFACE", 16: "POSHOLD", 19: "MANUAL", 20: "MOTOR_DETECT", 21: "SURFTRAK",
-}  # fmt: skip
+    0: "STABILIZE",
+    1: "ACRO",
+    2: "ALT_HOLD",
+    3: "AUTO",
+    4: "GUIDED",
+    7: "CIRCLE",
+    9: "SURFACE",
+    16: "POSHOLD",
+    19: "MANUAL",
+    20: "MOTOR_DETECT",
+    21: "SURFTRAK",
+}
 MODE_NUMBERS: dict[str, int] = {name: num for num, name in SUB_MODES.items()}
 ARMED_FLAG = 128
 NEG_INF = -math.inf

@@ -109,9 +109,20 @@ class TelemetryScheduler:
             )
         if msg_id == SYS_STATUS:
             return mav.MAVLink_sys_status_message(
-                _SENSORS, _SENSORS, _SENSORS, 250, convert.volts_to_mv(ap.cfg.battery_v),
-                150, 90, 0, 0, 0, 0, 0, 0,
-            )  # fmt: skip
+                _SENSORS,
+                _SENSORS,
+                _SENSORS,
+                250,
+                convert.volts_to_mv(ap.cfg.battery_v),
+                150,
+                90,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
         if msg_id == ATTITUDE:
             return mav.MAVLink_attitude_message(
                 boot_ms, 0.0, 0.0, v.yaw_rad, 0.0, 0.0, v.yaw_rate_rad_s
@@ -154,6 +165,14 @@ class TelemetryScheduler:
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT,
                 convert.encode_flight_sw_version(major, minor, patch),
-                0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, ap.cfg.sysid,
-            )  # fmt: skip
+                0,
+                0,
+                0,
+                [0] * 8,
+                [0] * 8,
+                [0] * 8,
+                0,
+                0,
+                ap.cfg.sysid,
+            )
         return None

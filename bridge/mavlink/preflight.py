@@ -1,0 +1,181 @@
+"""``fishaware preflight URL [--motion-test]``: is this vehicle ready to be commanded?
+
+Prints identity, firmware, mode, armed state, the failsafe parameters, whether a position
+estimate exists (and so the command path) and the telemetry rates; exit code 0 only when ready.
+``--motion-test`` also arms, drives a short bounded step on the available path, checks the
+reported motion goes the commanded way, and always stops and disarms (try/finally).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from bridge.mavlink.ardusub import TELEMETRY_IDS, ArduSubLink
+from bridge.mavlink.config import MavlinkConfig
+from bridge.mavlink.convert import decode_flight_sw_version
+from bridge.mavlink.link import CommandPath, LinkError
+from bridge.mavlink.motion import MotionResult, step_response
+from fishaware.config import ConfigError, load
+
+FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "FS_PILOT_INPUT", "FS_PILOT_TIMEOUT")
+GCS_SYSID_NAMES = ("MAV_GCS_SYSID", "SYSID_MYGCS")  # ArduSub 4.7, 4.5
+MAX_SPEED_M_S = 0.3
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Command-line options of ``fishaware preflight``."""
+    parser.add_argument("url", help="pymavlink URL, e.g. udpin:0.0.0.0:14550 or tcp:host:5760")
+    parser.add_argument("--motion-test", action="store_true", help="arm and drive a short step")
+    parser.add_argument("--timeout-s", type=float, default=5.0, help="heartbeat wait, s")
+    parser.add_argument("--rate-window-s", type=float, default=2.0, help="rate window, s")
+    parser.add_argument("--speed-m-s", type=float, default=0.2, help="motion-test speed, m/s")
+    parser.add_argument("--duration-s", type=float, default=3.0, help="motion-test length, s")
+    parser.add_argument("--config", type=Path, help="YAML with a 'mavlink' section")
+    parser.add_argument("--signing-key", type=Path, help="MAVLink 2 signing key file")
+    parser.add_argument("--tlog", type=Path, help="record the session here (default runs/)")
+
+
+def _check(ok: bool, text: str, lines: list[str]) -> bool:
+    lines.append(f"  [{'ok' if ok else 'FAIL'}] {text}")
+    return ok
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the preflight; returns 0 when the vehicle is ready (and the motion test passed)."""
+    if not 0.0 < args.speed_m_s <= MAX_SPEED_M_S or not 0.5 <= args.duration_s <= 5.0:
+        print(
+            f"preflight: --speed-m-s must be in (0, {MAX_SPEED_M_S}] and --duration-s in [0.5, 5]"
+        )
+        return 2
+    try:
+        cfg = load(MavlinkConfig, args.config, "mavlink") if args.config else MavlinkConfig()
+    except ConfigError as exc:
+        print(f"preflight: {exc}")
+        return 2
+    if args.signing_key:
+        cfg = replace(cfg, signing_key_file=str(args.signing_key))
+    tlog = args.tlog or Path("runs") / f"preflight-{time.strftime('%Y%m%d-%H%M%S')}.tlog"
+    link = ArduSubLink(args.url, cfg, tlog_path=tlog)
+    try:
+        link.connect(args.timeout_s)
+    except LinkError as exc:
+        print(f"preflight: FAIL: {exc}")
+        return 1
+    try:
+        ready, lines = _report(link, cfg, args.rate_window_s)
+        print("\n".join(lines))
+        if args.motion_test and ready:
+            ready = _motion_test(link, args.speed_m_s, args.duration_s)
+        elif args.motion_test:
+            print("motion test: skipped (vehicle not ready)")
+        print(f"preflight: {'READY' if ready else 'NOT READY'} (tlog: {tlog})")
+        return 0 if ready else 1
+    except LinkError as exc:
+        print(f"preflight: FAIL: {exc}")
+        return 1
+    finally:
+        link.close()
+
+
+def _report(link: ArduSubLink, cfg: MavlinkConfig, window_s: float) -> tuple[bool, list[str]]:
+    tel = link.telemetry
+    hb = tel.heartbeat
+    lines = [f"autopilot at {link.url}"]
+    ok = _check(
+        hb.mav_type == 12 and hb.autopilot == 3,
+        f"identity: type {hb.mav_type} (12 = submarine), autopilot {hb.autopilot} (3 = ArduPilot)",
+        lines,
+    )
+    ver = link.request_autopilot_version()
+    if ver is not None:
+        major, minor, patch, kind = decode_flight_sw_version(ver.flight_sw_version)
+        lines.append(f"  firmware: ArduSub {major}.{minor}.{patch} (type {kind})")
+    else:
+        lines.append("  firmware: not reported (no AUTOPILOT_VERSION)")
+    lines.append(f"  mode: {tel.mode}, armed: {tel.armed}, system_status: {hb.system_status}")
+    ok &= _check(hb.system_status != 5, "not in a failsafe (system_status != CRITICAL)", lines)
+    values = {name: link.get_param(name) for name in FAILSAFE_PARAMS}
+    for name, value in values.items():
+        lines.append(f"  {name} = {'missing' if value is None else f'{value:g}'}")
+    gcs_name, gcs_id = next(
+        ((n, v) for n in GCS_SYSID_NAMES if (v := link.get_param(n)) is not None), ("", None)
+    )
+    ok &= _check(
+        gcs_id is not None and int(gcs_id) == cfg.gcs_sysid,
+        f"GCS sysid {gcs_name or '(MAV_GCS_SYSID/SYSID_MYGCS missing)'} = {gcs_id} "
+        f"matches ours ({cfg.gcs_sysid})",
+        lines,
+    )
+    if values["FS_GCS_ENABLE"] == 0:
+        lines.append("  [warn] FS_GCS_ENABLE = 0: the vehicle keeps going if this link dies")
+    before = dict(tel.counts)
+    time.sleep(window_s)
+    rates = {
+        k: (tel.counts.get(k, 0) - before.get(k, 0)) / window_s
+        for k in ("HEARTBEAT", *TELEMETRY_IDS)
+    }
+    lines.append("  telemetry rates: " + ", ".join(f"{k} {v:.1f} Hz" for k, v in rates.items()))
+    ok &= _check(rates["HEARTBEAT"] >= 0.5, "heartbeat received (>= 0.5 Hz)", lines)
+    ok &= _check(
+        rates["ATTITUDE"] >= 2.0 and rates["GLOBAL_POSITION_INT"] >= 2.0,
+        "attitude and depth streamed (>= 2 Hz each)",
+        lines,
+    )
+    has_pos = tel.position_valid(link.now())
+    path = CommandPath.GUIDED if has_pos and cfg.path != "manual" else CommandPath.MANUAL_CONTROL
+    how = (
+        "GUIDED + SET_POSITION_TARGET_LOCAL_NED"
+        if path == CommandPath.GUIDED
+        else "ALT_HOLD + MANUAL_CONTROL"
+    )
+    lines.append(f"  position estimate: {'yes' if has_pos else 'no'} -> command path {how}")
+    return bool(ok), lines
+
+
+def _motion_test(link: ArduSubLink, speed_m_s: float, duration_s: float) -> bool:
+    results: list[MotionResult] = []
+    start_mode = link.telemetry.mode
+    try:
+        path = link.engage()
+        axes = ("surge", "heave") if path == CommandPath.GUIDED else ("heave",)
+        for axis in axes:
+            results.append(step_response(link, axis, speed_m_s, duration_s))
+            time.sleep(1.0)
+    except LinkError as exc:
+        print(f"motion test: FAIL: {exc}")
+        return False
+    finally:
+        _make_safe(link, start_mode)
+    for r in results:
+        print(
+            f"motion test {r.axis}: commanded {r.commanded:.2f} m/s, achieved {r.achieved:.3f} "
+            f"m/s ({100 * r.ratio:.0f} %), onset lag {r.onset_lag_s:.2f} s, 50 % lag "
+            f"{r.lag_50_s:.2f} s, travel {r.displacement:+.3f} m, direction "
+            f"{'ok' if r.direction_ok else 'WRONG'}"
+        )
+    return bool(results) and all(r.direction_ok and math.isfinite(r.ratio) for r in results)
+
+
+def _make_safe(link: ArduSubLink, start_mode: str) -> None:
+    """Stop, disarm (forcing if refused) and return to the starting mode; never raises."""
+    for attempt in range(3):
+        try:
+            link.stop()
+            if link.telemetry.armed:
+                link.disarm(force=attempt > 0)
+            break
+        except LinkError as exc:
+            print(f"motion test: disarm attempt {attempt + 1} failed: {exc}")
+    try:
+        if link.telemetry.mode != start_mode:
+            link.set_mode(start_mode)
+    except (LinkError, ValueError) as exc:
+        print(f"motion test: could not restore mode {start_mode}: {exc}")
+    print(
+        f"motion test: vehicle left {'ARMED' if link.telemetry.armed else 'disarmed'}, "
+        f"mode {link.telemetry.mode}"
+    )
