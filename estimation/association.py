@@ -1,13 +1,16 @@
 """Observation-to-track association: chi-square gate, 2D-id hint, Hungarian assignment.
 
-Global nearest neighbour (Blackman & Popoli 1999, sec. 6.2): each pair of a predicted track and
-an observation inside the Mahalanobis gate costs ``d^2 + ln det S`` (the negative log-likelihood
-up to a constant, so a coasting track with a large covariance does not swallow its neighbours'
-fixes); an observation carrying the 2D id last seen on the track costs ``id_hint_bonus`` less. The
-hint only reorders pairs already inside the gate, so an id that switched when two fish crossed
-cannot pull a track onto the wrong fish once the fish have separated. The assignment maximises
-the number of gated pairs first, then minimises the summed cost (scipy's
-``linear_sum_assignment``, the Hungarian / Jonker-Volgenant method).
+Global nearest neighbour (Blackman & Popoli 1999, sec. 6.2) with a likelihood-ratio test: each
+pair of a predicted track and an observation inside the Mahalanobis gate costs
+``d^2 + ln det S + 3 ln 2 pi`` (twice the negative log-likelihood of the fix under the track), and
+an observation left to start a new track costs ``-2 ln(density)`` with ``density`` the expected
+number of new fish and clutter fixes per m^3. A coasting track whose covariance has grown large
+therefore only takes a fix that it explains better than a newcomer would, instead of swallowing
+clutter and its neighbours' fixes. An observation carrying the 2D id last seen on the track
+costs ``id_hint_bonus`` less, one carrying a different id ``id_hint_bonus`` more: the hint only reorders pairs already inside the gate, so an id that
+switched when two fish crossed cannot pull a track onto the wrong fish once the fish have
+separated. The assignment minimises the summed cost (scipy's ``linear_sum_assignment``, the
+Hungarian / Jonker-Volgenant method).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ def associate(
     obs_hint_id: IntArray,
     gate_chi2: float,
     id_hint_bonus: float,
+    new_track_cost: float = np.inf,
 ) -> tuple[IntArray, IntArray, FloatArray]:
     """Assign observations to tracks.
 
@@ -41,7 +45,9 @@ def associate(
         obs_cov_m2: (m, 3, 3) their covariances, m^2.
         obs_hint_id: (m,) 2D tracker id of each observation (-1 none).
         gate_chi2: squared Mahalanobis gate (chi-square, 3 dof).
-        id_hint_bonus: cost reduction for a matching 2D id.
+        id_hint_bonus: cost reduction for a matching 2D id, increase for a different one.
+        new_track_cost: cost of explaining an observation as a new fish or clutter,
+            ``-2 ln(density per m^3)``; inf assigns every gated pair it can.
 
     Returns:
         ``(track_idx, obs_idx, d2)``: the assigned pairs and their squared Mahalanobis
@@ -70,17 +76,20 @@ def associate(
     if len(ti) == 0:
         return empty, empty.copy(), np.zeros(0)
     _, logdet = np.linalg.slogdet(S)
-    hint = (obs_hint_id[oi] >= 0) & (track_hint_id[ti] == obs_hint_id[oi])
-    cost_pairs = d2 + logdet - id_hint_bonus * hint
-    # Only rows and columns with at least one gated pair enter the assignment.
+    both = (obs_hint_id[oi] >= 0) & (track_hint_id[ti] >= 0)
+    agree = np.where(both, np.where(track_hint_id[ti] == obs_hint_id[oi], -1.0, 1.0), 0.0)
+    cost_pairs = d2 + logdet + 3.0 * np.log(2.0 * np.pi) + id_hint_bonus * agree
+    # Only rows and columns with at least one gated pair enter the assignment. One extra row per
+    # observation stands for "a new fish or clutter" at cost new_track_cost, so a pair is made
+    # only when the track explains the fix better than a newcomer would.
     rows, ti_local = np.unique(ti, return_inverse=True)
     cols, oi_local = np.unique(oi, return_inverse=True)
-    # Shift costs to be positive so that "more gated pairs" always beats "cheaper pairs".
-    shift = cost_pairs.min()
-    cost = np.full((len(rows), len(cols)), _FORBIDDEN)
-    cost[ti_local, oi_local] = cost_pairs - shift
+    nr, nc = len(rows), len(cols)
+    cost = np.full((nr + nc, nc), _FORBIDDEN)
+    cost[ti_local, oi_local] = cost_pairs
+    cost[nr + np.arange(nc), np.arange(nc)] = new_track_cost
     r, c = linear_sum_assignment(cost)
-    ok = cost[r, c] < _FORBIDDEN
+    ok = r < nr
     r, c = r[ok], c[ok]
     d2_full = np.full((len(rows), len(cols)), np.nan)
     d2_full[ti_local, oi_local] = d2

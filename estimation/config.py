@@ -67,7 +67,7 @@ class TrackerConfig:
         "manoeuvring constant-velocity mode (fish turn sharply)",
     )
     accel_noise_m_s2: float = spec(
-        0.1,
+        0.2,
         0.0,
         50.0,
         "white-acceleration amplitude of the cv model and of the imm's quiet "
@@ -75,7 +75,7 @@ class TrackerConfig:
         lo_open=True,
     )
     manoeuvre_accel_noise_m_s2: float = spec(
-        1.5,
+        1.0,
         0.0,
         100.0,
         "white-acceleration amplitude of the imm's manoeuvring mode, (m/s^2)/sqrt(Hz)",
@@ -101,7 +101,12 @@ class TrackerConfig:
         0.0,
         100.0,
         "cost reduction (in squared Mahalanobis units) when an observation "
-        "carries the 2D id last seen on a track: a hint, never enough to pass the gate",
+        "carries the 2D id last seen on a track, and increase when it carries another: a hint, "
+        "never enough to pass the gate",
+    )
+    new_track_density_m3: float = spec(
+        0.05, 0.0, 1e6, "expected new fish and clutter fixes per m^3 per frame: a track takes a "
+        "fix only if it explains it better than a newcomer at this density would", lo_open=True,
     )
     confirm_after_s: float = spec(
         0.3, 0.0, 60.0, "a tentative track is confirmed once it has been seen over this span, s"

@@ -50,7 +50,8 @@ class FishTracker:
         rejected: counts of refused frames and rows, by reason.
         deleted: counts of deleted tracks, by reason.
         last_nis: (k,) normalised innovation squared of the last frame's updates.
-        last_assignment: (k, 2) [track id, observation row] pairs of the last frame.
+        last_assignment: (k, 2) [track id, observation row] pairs of the last frame, tracks
+            started on that frame included.
     """
 
     def __init__(self, cfg: TrackerConfig | None = None, T_body_cam: Pose | None = None) -> None:
@@ -139,6 +140,7 @@ class FishTracker:
             obs.track_id[rows],
             self._gate,
             self.cfg.id_hint_bonus,
+            -2.0 * float(np.log(self.cfg.new_track_density_m3)),
         )
         self.mu = c
         if len(ti):
@@ -150,9 +152,10 @@ class FishTracker:
             self.last_nis = nis
         else:
             self.last_nis = np.zeros(0)
-        self.last_assignment = np.stack([self.ids[ti], rows[oi]], axis=1).astype(np.int64)
+        pairs = [np.stack([self.ids[ti], rows[oi]], axis=1)]
         new = np.setdiff1d(np.arange(len(rows)), oi)
-        self._start_tracks(obs, rows[new], z[new], R[new], stamp)
+        pairs.append(self._start_tracks(obs, rows[new], z[new], R[new], stamp))
+        self.last_assignment = np.concatenate(pairs).astype(np.int64)
         span = self.last_seen_s - self.first_seen_s
         self.confirmed |= span >= self.cfg.confirm_after_s
         self._prune(now_s)
@@ -224,7 +227,8 @@ class FishTracker:
 
     def _start_tracks(
         self, obs: FishObservations, rows: IntArray, z: FloatArray, R: FloatArray, stamp: float
-    ) -> None:
+    ) -> IntArray:
+        """Start tentative tracks on ``rows``; returns their (k, 2) [track id, row] pairs."""
         room = self.cfg.max_tracks - len(self.ids)
         if len(rows) > room:
             self.rejected["row_max_tracks"] += len(rows) - max(room, 0)
@@ -232,7 +236,7 @@ class FishTracker:
             rows, z, R = rows[:keep], z[:keep], R[:keep]
         k = len(rows)
         if k == 0:
-            return
+            return np.zeros((0, 2), np.int64)
         M = len(self._q)
         x = np.zeros((k, M, 6))
         x[:, :, :3] = z[:, None, :]
@@ -266,6 +270,7 @@ class FishTracker:
         self.hint_id = np.concatenate([self.hint_id, obs.track_id[rows]])
         self.bl_mean_m = np.concatenate([self.bl_mean_m, bl])
         self.bl_var_m2 = np.concatenate([self.bl_var_m2, bl_var])
+        return np.stack([ids, rows], axis=1)
 
     # ------------------------------------------------------------------------ lifecycle
     def _expired(self, now_s: float, P: FloatArray) -> dict[str, np.ndarray]:

@@ -16,7 +16,7 @@ import numpy as np
 from estimation.kalman import cv_process_noise
 from estimation.pose_history import PoseHistory
 from estimation.tracker import FishTracker
-from fishaware.frames import FloatArray, Frame
+from fishaware.frames import FloatArray, Frame, wrap_angle
 from fishaware.pose import Pose
 from fishaware.rig import StereoRigConfig
 from fishaware.types import FishObservations, FishTracks
@@ -116,8 +116,10 @@ def turning_fish(
 ) -> Truth:
     """Fish cruising at 0.4-0.6 m/s that alternate straight runs and sharp horizontal turns.
 
-    Each fish swims straight for 1-2 s, then turns at 1.5-2.5 rad/s for 0.6-1.2 s (a salmon
-    turning away), with the turn direction random; positions stay 1-3 m ahead of the camera.
+    Each fish swims straight for 0.8-1.5 s, then turns at 2.0-3.5 rad/s (a salmon turning
+    away); a fish that strayed more than 0.3 m from its patch turns back towards it, otherwise
+    it turns 50-110 deg either way. Patches: 4 bearings 1.5 m apart x depth layers 0.4 m apart,
+    1.6 m ahead of the camera, so fish in different patches never meet.
     """
     K = round(duration_s / dt_s) + 1
     t = np.arange(K) * dt_s
@@ -125,26 +127,27 @@ def turning_fish(
     pos = np.zeros((n, K, 3))
     vel = np.zeros((n, K, 3))
     for i in range(n):
-        p = o + np.array([2.0 + rng.uniform(-0.3, 0.3), rng.uniform(-0.5, 0.5), (i % 5) * 0.3])
-        p[2] -= 0.6
+        centre = o + np.array([1.6, -2.25 + 1.5 * (i % 4), -0.6 + 0.4 * (i // 4)])
+        p = centre.copy()
         heading = rng.uniform(-np.pi, np.pi)
         speed = rng.uniform(0.4, 0.6)
-        turning, remaining = False, rng.uniform(1.0, 2.0)
-        rate = 0.0
-        centre = p.copy()
+        rate, remaining = 0.0, rng.uniform(0.8, 1.5)
         for k in range(K):
             v = speed * np.array([np.cos(heading), np.sin(heading), 0.0])
             pos[i, k], vel[i, k] = p, v
             remaining -= dt_s
             if remaining <= 0.0:
-                turning = not turning
-                remaining = rng.uniform(0.6, 1.2) if turning else rng.uniform(1.0, 2.0)
-                # Turn towards the centre of the fish's patch so it stays in view.
-                to_c = centre - p
-                side = np.sign(np.cos(heading) * to_c[1] - np.sin(heading) * to_c[0]) or 1.0
-                rate = side * rng.uniform(1.5, 2.5) if turning else 0.0
-            # Exact integration of a constant-rate arc over the step.
-            if rate != 0.0:
+                if rate != 0.0:
+                    rate, remaining = 0.0, rng.uniform(0.8, 1.5)
+                else:
+                    to_c = centre[:2] - p[:2]
+                    if np.hypot(*to_c) > 0.3:
+                        turn = float(wrap_angle(np.arctan2(to_c[1], to_c[0]) - heading))
+                    else:
+                        turn = rng.choice([-1.0, 1.0]) * np.deg2rad(rng.uniform(50.0, 110.0))
+                    rate = np.sign(turn) * rng.uniform(2.0, 3.5) if turn != 0.0 else 2.5
+                    remaining = max(abs(turn) / abs(rate), dt_s)
+            if rate != 0.0:  # exact integration of a constant-rate arc over the step
                 h1 = heading + rate * dt_s
                 p = p + speed / rate * np.array(
                     [np.sin(h1) - np.sin(heading), -np.cos(h1) + np.cos(heading), 0.0]
