@@ -111,8 +111,13 @@ class MissionTracker:
         self.cfg = cfg
         self.start_s = start_s
         self.start_yaw_rad = start_yaw_rad
+        start = np.asarray(start_position_m, dtype=float).reshape(1, 3)
         if cfg.kind == "hold":
-            self.path = np.asarray(start_position_m, dtype=float).reshape(1, 3)
+            self.path = start
+        elif cfg.kind == "waypoints":
+            # A waypoint list starts where the vehicle is: the first leg is flown, not jumped.
+            pts = np.concatenate([start, np.asarray(cfg.waypoints_m, dtype=float)])
+            self.path = _densify(pts, cfg.sample_spacing_m)
         else:
             self.path = mission_path(cfg)
         seg = np.linalg.norm(np.diff(self.path, axis=0), axis=1)

@@ -138,6 +138,16 @@ class Pose:
         object.__setattr__(self, "translation_m", t)
 
     @staticmethod
+    def _trusted(R: FloatArray, t: FloatArray, parent: Frame, child: Frame) -> Pose:
+        """Build without validation, for results of operations on already valid poses."""
+        pose = object.__new__(Pose)
+        object.__setattr__(pose, "rotation", R)
+        object.__setattr__(pose, "translation_m", t)
+        object.__setattr__(pose, "parent", parent)
+        object.__setattr__(pose, "child", child)
+        return pose
+
+    @staticmethod
     def identity(parent: Frame, child: Frame) -> Pose:
         """The identity transform between two frames that coincide."""
         return Pose(np.eye(3), np.zeros(3), parent, child)
@@ -192,7 +202,7 @@ class Pose:
                 f"T_{other.parent.value}_{other.child.value}: {self.child.value} != "
                 f"{other.parent.value}"
             )
-        return Pose(
+        return Pose._trusted(
             self.rotation @ other.rotation,
             self.rotation @ other.translation_m + self.translation_m,
             self.parent,
@@ -202,7 +212,7 @@ class Pose:
     def inverse(self) -> Pose:
         """``T_b_a`` from ``T_a_b``."""
         Rt = self.rotation.T
-        return Pose(Rt, -Rt @ self.translation_m, self.child, self.parent)
+        return Pose._trusted(Rt, -Rt @ self.translation_m, self.child, self.parent)
 
     def apply(self, points_m: NDArray[np.floating]) -> FloatArray:
         """Map points (n, 3) or (3,) from ``child`` into ``parent``."""
@@ -229,7 +239,7 @@ class Pose:
             raise ValueError("can only interpolate poses between the same pair of frames")
         q = quat_slerp(self.quat_wxyz, other.quat_wxyz, alpha)
         t = (1.0 - alpha) * self.translation_m + alpha * other.translation_m
-        return Pose(quat_to_matrix(q), t, self.parent, self.child)
+        return Pose._trusted(quat_to_matrix(q), t, self.parent, self.child)
 
     def with_frames(self, parent: Frame, child: Frame) -> Pose:
         """The same numbers relabelled (for conventions that share axes, e.g. calibration)."""
