@@ -120,14 +120,12 @@ def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
 
 
 def _connect(url: str) -> Any:
-    module = importlib.import_module("bridge.mavlink.link")
-    factory = getattr(module, "connect", None)
-    if factory is None:
-        raise RuntimeError(
-            f"link {url}: expected bridge.mavlink.link.connect(url), found none "
-            "(the MAVLink link is not built yet)"
-        )
-    link = factory(url)
+    import time
+
+    from bridge.mavlink.ardusub import ArduSubLink
+
+    # Stamps on the ROS clock's timeline (system time), so odometry and images compare.
+    link = ArduSubLink(url, clock=time.time)
     link.connect()
     link.engage()
     return link

@@ -351,15 +351,15 @@ class PlannerNode(Node):
         self._cmd.publish(
             fill_message(TwistStamped(), convert.twist_stamped(result.command, state.yaw_rad))
         )
-        yaw = np.full(len(result.times_s), state.yaw_rad)
-        self._path.publish(fill_message(Path(), convert.path(now_s, result.path, yaw)))
+        plan = convert.path(now_s, result.path[:, :3], result.path[:, 3])  # north east down yaw
+        self._path.publish(fill_message(Path(), plan))
         self.health.stats.record(time.perf_counter() - t0)
         self.health.extra = {
             "status": result.status.value,
             "solve_ms": f"{1e3 * result.solve_time_s:.1f}",
             "k_BL": f"{planner.cfg.standoff_body_lengths:g}",
             "min_clearance_bl": f"{result.min_clearance_bl:.2f}",
-            "progress": f"{mission.progress:.3f}",
+            "progress": f"{mission.progress():.3f}",
         }
 
 

@@ -1,0 +1,154 @@
+"""The node graph in a separate process, driven over DDS by a test client (real rclpy)."""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.ros.graph_helpers import HEIGHT_PX, WIDTH_PX, stereo_pair
+
+pytestmark = pytest.mark.ros
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _env():
+    env = {k: v for k, v in os.environ.items() if k != "_ROS_WHEELS_BOOTSTRAP_COMPLETE"}
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONPATH"] = str(ROOT)
+    return env
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    cfg = tmp_path_factory.mktemp("ros") / "cfg.yaml"
+    base = yaml.safe_load((ROOT / "fishaware/config/default.yaml").read_text())
+    base["rig"].update(image_width_px=WIDTH_PX, image_height_px=HEIGHT_PX)
+    base.pop("perception", None)
+    cfg.write_text(yaml.safe_dump(base))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fishaware.cli", "ros", "launch", "--sim", "--config", str(cfg),
+         "--detector", "tests.ros.graph_helpers:BlobDetector", "--duration", "90"],
+        cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    yield proc
+    proc.send_signal(2)  # SIGINT: the launcher must stop cleanly
+    try:
+        out, _ = proc.communicate(timeout=8)
+    except subprocess.TimeoutExpired:
+        # OSQP swallows a SIGINT that lands during a solve ("Solver interrupted"); SIGTERM is
+        # the launcher's other clean-stop signal.
+        proc.send_signal(15)
+        out, _ = proc.communicate(timeout=20)
+    print(out[-3000:])
+    assert proc.returncode == 0, out[-3000:]
+    assert "fishaware ros: stopped" in out
+
+
+def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from sensor_msgs.msg import Image, PointCloud2
+    from visualization_msgs.msg import MarkerArray
+
+    from bridge.ros import common, convert
+    from bridge.ros.messages import fill_message
+    from fishaware.rig import StereoRigConfig
+
+    rig = StereoRigConfig(image_width_px=WIDTH_PX, image_height_px=HEIGHT_PX)
+    f_b = rig.focal_px * rig.baseline_m
+    rclpy.init()
+    node = Node("test_client")
+    got = {"obs": [], "fish": [], "markers": [], "odom": [], "cmd": []}
+    node.create_subscription(PointCloud2, common.OBSERVATIONS, got["obs"].append, common.STATE_QOS)
+    node.create_subscription(PointCloud2, common.FISH, got["fish"].append, common.STATE_QOS)
+    node.create_subscription(MarkerArray, common.FISH_MARKERS, got["markers"].append, common.STATE_QOS)  # fmt: skip  # noqa: E501
+    node.create_subscription(Odometry, common.ODOMETRY, got["odom"].append, common.STATE_QOS)
+    node.create_subscription(TwistStamped, common.CMD_VEL, got["cmd"].append, common.COMMAND_QOS)
+    left_pub = node.create_publisher(Image, common.LEFT_IMAGE, common.IMAGE_QOS)
+    right_pub = node.create_publisher(Image, common.RIGHT_IMAGE, common.IMAGE_QOS)
+    try:
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end and (
+            left_pub.get_subscription_count() < 2 or right_pub.get_subscription_count() < 1
+            or not got["odom"]
+        ):  # fmt: skip
+            rclpy.spin_once(node, timeout_sec=0.1)
+        assert left_pub.get_subscription_count() >= 1, "graph never subscribed to images"
+        # 24 frames, each with its own disparity (a mixed pair would give the wrong range);
+        # every 4th right image is dropped.
+        sent = {}
+        dropped = set()
+        for i in range(24):
+            d = 12.0 + 1.0 * i  # 1.5 m .. 0.53 m
+            left, right = stereo_pair(d)
+            stamp_s = node.get_clock().now().nanoseconds * 1e-9
+            left_pub.publish(
+                fill_message(Image(), convert.image(stamp_s, convert.CAMERA_FRAME, left))
+            )
+            if i % 4 == 3:
+                dropped.add(round(stamp_s, 6))
+            else:
+                right_pub.publish(fill_message(Image(), convert.image(stamp_s, convert.CAMERA_RIGHT_FRAME, right)))  # fmt: skip  # noqa: E501
+            sent[round(stamp_s, 6)] = f_b / d
+            t_next = time.monotonic() + 0.1
+            while time.monotonic() < t_next:
+                rclpy.spin_once(node, timeout_sec=0.02)
+        t_end = time.monotonic() + 5
+        while time.monotonic() < t_end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+    # Observations: one per complete pair, stamped with the images' stamp, range = f b / d.
+    obs = [convert.observations_from_cloud(m) for m in got["obs"]]
+    stamps = [o.stamp_s for o in obs if len(o)]
+
+    def _sent_key(t):
+        return min(sent, key=lambda s: abs(s - t))
+
+    errors = []
+    for o in obs:
+        key = _sent_key(o.stamp_s)
+        assert abs(key - o.stamp_s) < 2e-6, f"observation at an unsent stamp {o.stamp_s}"
+        assert key not in dropped, f"observation at a stamp whose right image was dropped {key}"
+        if len(o):
+            errors.append(abs(o.position_m[0, 2] - sent[key]) / sent[key])
+    print(f"pairs sent {24 - len(dropped)}, observation messages {len(obs)}, with fish {len(stamps)}, "  # noqa: E501
+          f"max range error {100 * max(errors):.2f} %")  # fmt: skip
+    assert len(stamps) >= 24 - len(dropped) - 1  # dropped right images did not stall the graph
+    assert max(errors) < 0.02
+
+    # Odometry from the simulated autopilot: ENU, it starts 5 m deep (z = -5) and the planner's
+    # commands may only take it down towards the mission depth of 8 m.
+    first, odom = got["odom"][0], got["odom"][-1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ("odom", "base_link")
+    z0, z1 = first.pose.pose.position.z, odom.pose.pose.position.z
+    print(f"odometry z {z0:.2f} -> {z1:.2f} m, messages {len(got['odom'])}")
+    assert z0 == pytest.approx(-5.0, abs=0.3)
+    assert -8.5 < z1 <= z0 + 0.05  # never above the start: the mission is deeper
+    state = convert.vehicle_state_from_odometry(odom)
+
+    # Fish: world ENU, at the measured range ahead of the camera.
+    assert got["fish"] and got["markers"]
+    last = convert.tracks_from_fish_cloud(got["fish"][-1])
+    assert got["fish"][-1].header.frame_id == "odom" and len(last) >= 1
+    cam = state.pose.apply(np.asarray(rig.mount_position_m, float)[None])[0]
+    rng_m = np.linalg.norm(last.position_m - cam, axis=1).min()
+    print(f"fish tracks {len(last)}, nearest at {rng_m:.3f} m from the camera")
+    assert 0.3 < rng_m < 2.0
+    assert got["markers"][-1].markers[-1].header.frame_id == "odom"
+
+    # Commands: TwistStamped in base_link, within the planner's speed limits.
+    cmd = got["cmd"][-1]
+    assert cmd.header.frame_id == "base_link"
+    speed = np.hypot(cmd.twist.linear.x, cmd.twist.linear.y)
+    print(f"commands {len(got['cmd'])}, last horizontal speed {speed:.3f} m/s")
+    assert len(got["cmd"]) >= 10 and speed <= 0.5 + 1e-6
