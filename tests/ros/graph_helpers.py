@@ -8,7 +8,6 @@ thresholding (it stands in for the user's fin model in a test; it is not a fish 
 import cv2
 import numpy as np
 
-from fishaware.frames import Frame
 from fishaware.types import Detections
 
 WIDTH_PX, HEIGHT_PX = 640, 400
@@ -19,7 +18,7 @@ class BlobDetector:
 
     def detect(self, image, stamp_s, camera):
         grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        n, _, stats, _ = cv2.connectedComponentsWithStats((grey > 128).astype(np.uint8))
+        _n, _, stats, _ = cv2.connectedComponentsWithStats((grey > 128).astype(np.uint8))
         boxes = [[x, y, x + w, y + h] for x, y, w, h, area in stats[1:] if area >= 20]
         if not boxes:
             return Detections.empty(stamp_s, camera)
@@ -37,10 +36,7 @@ def stereo_pair(disparity_px: float, u_px: float = 320.0, v_px: float = 200.0, s
     imgs = []
     for shift in (0.0, disparity_px):
         img = np.full((HEIGHT_PX, WIDTH_PX, 3), 20, np.uint8)
-        x0, y0 = int(round(u_px - shift - size_px / 2)), int(round(v_px - size_px / 2))
+        x0, y0 = round(u_px - shift - size_px / 2), round(v_px - size_px / 2)
         img[y0 : y0 + size_px, x0 : x0 + size_px] = texture
         imgs.append(img)
     return imgs[0], imgs[1]
-
-
-_ = Frame
