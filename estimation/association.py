@@ -7,10 +7,10 @@ an observation left to start a new track costs ``-2 ln(density)`` with ``density
 number of new fish and clutter fixes per m^3. A coasting track whose covariance has grown large
 therefore only takes a fix that it explains better than a newcomer would, instead of swallowing
 clutter and its neighbours' fixes. An observation carrying the 2D id last seen on the track
-costs ``id_hint_bonus`` less, one carrying a different id ``id_hint_bonus`` more: the hint only reorders pairs already inside the gate, so an id that
-switched when two fish crossed cannot pull a track onto the wrong fish once the fish have
-separated. The assignment minimises the summed cost (scipy's ``linear_sum_assignment``, the
-Hungarian / Jonker-Volgenant method).
+costs ``id_hint_bonus`` less, one carrying a different id ``id_hint_bonus`` more. The hint only
+reorders pairs already inside the gate, so an id that switched when two fish crossed cannot
+pull a track onto the wrong fish once the fish have separated. The assignment minimises the
+summed cost (scipy's ``linear_sum_assignment``, the Hungarian / Jonker-Volgenant method).
 """
 
 from __future__ import annotations

@@ -97,7 +97,7 @@ class TrackerConfig:
         0.9995, 0.5, 0.9999999, "chi-square (3 dof) probability of the Mahalanobis gate"
     )
     id_hint_bonus: float = spec(
-        4.0,
+        8.0,
         0.0,
         100.0,
         "cost reduction (in squared Mahalanobis units) when an observation "
@@ -105,8 +105,12 @@ class TrackerConfig:
         "never enough to pass the gate",
     )
     new_track_density_m3: float = spec(
-        0.05, 0.0, 1e6, "expected new fish and clutter fixes per m^3 per frame: a track takes a "
-        "fix only if it explains it better than a newcomer at this density would", lo_open=True,
+        0.05,
+        0.0,
+        1e6,
+        "expected new fish and clutter fixes per m^3 per frame: a track takes a "
+        "fix only if it explains it better than a newcomer at this density would",
+        lo_open=True,
     )
     confirm_after_s: float = spec(
         0.3, 0.0, 60.0, "a tentative track is confirmed once it has been seen over this span, s"
