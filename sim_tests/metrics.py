@@ -85,7 +85,8 @@ class MetricsRecorder:
         """
         m = self.cfg.metrics
         L = school.body_length_m
-        d_m, _ = body_distance(vehicle, school.centre_m, school.direction, L)
+        reach = m.histogram_max_bl * float(L.max()) if len(L) else 0.0
+        d_m, _ = body_distance(vehicle, school.centre_m, school.direction, L, reach)
         d_bl = d_m / L
         i = int(np.argmin(d_bl)) if len(d_bl) else -1
         self.t_s.append(now_s)
@@ -111,7 +112,10 @@ class MetricsRecorder:
         self.density_fish_s += dh * dt_s
         if now_s >= m.object_warmup_s:
             for k, shape in enumerate(static_objects):
-                dist, _ = body_distance(shape, school.centre_m, school.direction, L)
+                # Exact capsule distances only for fish that can be the closest one.
+                d0, _ = shape.surface_offset(school.centre_m)
+                bound = float(d0.min()) + float(L.max())
+                dist, _ = body_distance(shape, school.centre_m, school.direction, L, bound)
                 self.object_closest_m[k].append(float(dist.min()))
 
     def record_observation(self, in_view: int, true_left: int, false_left: int, pairs: int) -> None:

@@ -139,19 +139,42 @@ class Shape:
 
 
 def body_distance(
-    shape: Shape, centre_m: FloatArray, direction: FloatArray, body_length_m: FloatArray
+    shape: Shape,
+    centre_m: FloatArray,
+    direction: FloatArray,
+    body_length_m: FloatArray,
+    exact_within_m: float = np.inf,
 ) -> tuple[FloatArray, FloatArray]:
     """Distance (n,) from the object's surface to each fish's body, m, and away vectors (n, 3).
 
     The body is a capsule: the segment from tail (centre - BL/2 * direction) to head, thickened
     by half the body width. The distance is clipped at 0 (touching or overlapping).
+
+    Args:
+        shape: the object.
+        centre_m: (n, 3) body centres, world NED, m.
+        direction: (n, 3) unit swimming directions.
+        body_length_m: (n,) body lengths, m.
+        exact_within_m: fish whose centre-based lower bound (centre distance - BL/2 - half
+            width) exceeds this get that lower bound instead of the exact capsule distance;
+            a speed-up for callers that only need near fish exactly.
     """
-    n = len(centre_m)
-    offs = _BODY_SAMPLES_BL[None, :, None] * body_length_m[:, None, None] * direction[:, None, :]
-    pts = (centre_m[:, None, :] + offs).reshape(-1, 3)
+    L = np.asarray(body_length_m, dtype=float)
+    reach = (0.5 + 0.5 * BODY_WIDTH_BL) * L
+    d0, away0 = shape.surface_offset(centre_m)
+    dist = np.maximum(d0 - reach, 0.0)
+    near = np.flatnonzero(dist <= exact_within_m)
+    if len(near) == 0:
+        return dist, away0
+    c, u, Ln = centre_m[near], direction[near], L[near]
+    m = len(near)
+    offs = _BODY_SAMPLES_BL[None, :, None] * Ln[:, None, None] * u[:, None, :]
+    pts = (c[:, None, :] + offs).reshape(-1, 3)
     d, away = shape.surface_offset(pts)
-    d = d.reshape(n, len(_BODY_SAMPLES_BL))
+    d = d.reshape(m, len(_BODY_SAMPLES_BL))
     k = np.argmin(d, axis=1)
-    rows = np.arange(n)
-    dmin = d[rows, k] - 0.5 * BODY_WIDTH_BL * body_length_m
-    return np.maximum(dmin, 0.0), away.reshape(n, len(_BODY_SAMPLES_BL), 3)[rows, k]
+    rows = np.arange(m)
+    dist[near] = np.maximum(d[rows, k] - 0.5 * BODY_WIDTH_BL * Ln, 0.0)
+    away0 = away0.copy()
+    away0[near] = away.reshape(m, len(_BODY_SAMPLES_BL), 3)[rows, k]
+    return dist, away0

@@ -274,8 +274,9 @@ class FishSchool:
         # Object avoidance and startle.
         speed_boost = np.zeros(n)
         for shape in objects:
-            dist_o, away = body_distance(shape, p, self.direction, L)
             pref = cfg.k_avoid * cfg.object_factor(shape) * self.boldness * L
+            reach = max(float(pref.max()), cfg.flight_initiation_bl * float(L.max()))
+            dist_o, away = body_distance(shape, p, self.direction, L, exact_within_m=reach)
             intrusion = np.clip((pref - dist_o) / pref, 0.0, None)
             w = cfg.weight_avoid * intrusion / cfg.avoid_ramp
             inside = intrusion > 0

@@ -85,13 +85,15 @@ class SimVehicle:
         h = dt_s / n
         a_max = self.cfg.max_accel_m_s2
         ra_max = np.deg2rad(self.cfg.max_yaw_accel_deg_s2)
+        # Exact first-order decay per sub-step (so the time constants hold at any step size),
+        # with the change limited by the acceleration limits.
+        k_lin = 1.0 - np.exp(-h / self._tau)
+        k_yaw = 1.0 - float(np.exp(-h / self.cfg.tau_yaw_s))
         for _ in range(n):
-            acc = np.clip((cmd - self.body_velocity_m_s) / self._tau, -a_max, a_max)
-            self.body_velocity_m_s = self.body_velocity_m_s + acc * h
-            racc = float(
-                np.clip((r_cmd - self.yaw_rate_rad_s) / self.cfg.tau_yaw_s, -ra_max, ra_max)
-            )
-            self.yaw_rate_rad_s += racc * h
+            dv = np.clip((cmd - self.body_velocity_m_s) * k_lin, -a_max * h, a_max * h)
+            self.body_velocity_m_s = self.body_velocity_m_s + dv
+            dr = float(np.clip((r_cmd - self.yaw_rate_rad_s) * k_yaw, -ra_max * h, ra_max * h))
+            self.yaw_rate_rad_s += dr
             self.position_m = self.position_m + self.world_velocity_m_s * h
             self.yaw_rad = float(wrap_angle(self.yaw_rad + self.yaw_rate_rad_s * h))
         # The vehicle cannot fly out of the water.
