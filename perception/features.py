@@ -1,0 +1,543 @@
+"""The feature-matching route (the paper's SuperGlue pipeline, improved): fin depth from matches.
+
+Føre et al. (2025, section 2.3.2) matched SuperGlue features between the two full images, kept
+matches inside each left box, and moved the left box centre by the mean offset of the matched
+points (the "box-centre-offset trick"), which makes the disparity the *mean* of all match
+disparities, outliers included. Here, per left detection:
+
+1. the box's rectified left patch and the right image's epipolar strip that the working range
+   allows (``x - d_max .. x - d_min`` on the same rows) are cut out, with a little context;
+2. a matcher (``FeatureMatcher``) pairs keypoints: the default is weight-free OpenCV ORB or
+   SIFT (AKAZE left OpenCV's main modules in 5.x), with *guided* matching (only pairs
+   consistent with the rectified geometry compete, mutual best, ratio test); or a user's
+   learned keypoint+matcher ONNX export (``perception.learned_matcher``), whose matches are
+   filtered by the same geometry;
+3. each match's disparity is refined to sub-pixel (NCC parabola on a small patch along the row);
+4. the fin's disparity is the median of the inliers after a MAD cut, and its standard error
+   (``~1.25 sigma / sqrt(n)``) goes into the covariance, so few or scattered inliers give a wide
+   covariance.
+
+The paper's estimator is kept as ``disparity="box_centre_offset"`` for comparison. The fin's
+image point is its mask centroid (masks from the detector, or the weight-free in-box
+segmentation) or the box centre. Right detections are not needed (the paper's SuperGlue route
+used the left detector only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from fishaware.config import spec
+from fishaware.frames import FloatArray, Frame
+from fishaware.types import Detections, FishObservations, IntArray
+from perception.calibration import StereoCalibration
+from perception.segment import mask_centroids, segment_detections
+from perception.stereo import StereoMatchConfig, _grey, disparity_window_px
+from perception.triangulation import body_length_from_fin, triangulate_rectified
+
+MatcherName = Literal["orb", "sift", "onnx"]
+_MAD_TO_SIGMA = 1.4826  # sigma of a normal distribution / its median absolute deviation
+_MEDIAN_EFFICIENCY = 1.2533  # std of the sample median / (sigma / sqrt(n)), normal data
+
+
+@dataclass(frozen=True, slots=True)
+class FeatureConfig:
+    """Settings of the feature-matching route."""
+
+    matcher: MatcherName = spec("orb", doc="orb | sift (OpenCV, no weights) | onnx")
+    model_path: str = spec("", doc="learned matcher ONNX file (matcher: onnx)")
+    disparity: Literal["median_inliers", "box_centre_offset"] = spec(
+        "median_inliers",
+        doc="median of geometry-consistent inliers, or the paper's mean offset of all matches",
+    )
+    point: Literal["mask_centroid", "box_centre"] = spec(
+        "mask_centroid", doc="the fin's image point: mask centroid or box centre"
+    )
+    max_features: int = spec(150, 8, 10000, "most keypoints per box (and per strip x 3)")
+    max_refined: int = spec(40, 1, 10000, "most matches per fin refined to sub-pixel (best first)")
+    context_px: int = spec(12, 0, 200, "context around the box given to the matcher, px")
+    ratio_test: float = spec(0.85, 0.1, 1.0, "best / second-best descriptor distance limit")
+    min_match_score: float = spec(0.1, 0.0, 1.0, "learned matcher: lowest match score kept")
+    row_tolerance_px: float = spec(1.5, 0.0, 50.0, "largest row offset of a match, px (rectified)")
+    mad_cut: float = spec(3.0, 1.0, 20.0, "inliers within this many robust sigmas of the median")
+    min_mad_px: float = spec(0.3, 0.0, 20.0, "floor of the robust sigma in the MAD cut, px")
+    min_inliers: int = spec(3, 1, 1000, "fins with fewer inlier matches are dropped")
+    subpixel: bool = spec(True, doc="refine each match's disparity by NCC along the row")
+    subpixel_patch_px: int = spec(9, 3, 41, "NCC patch size of the sub-pixel refinement, px")
+    sigma_match_px: float = spec(0.35, 0.01, 20.0, "floor of one match's disparity std, px")
+    sigma_floor_px: float = spec(0.08, 0.0, 20.0, "disparity std that averaging cannot remove")
+    sigma_pixel_px: float = spec(0.5, 0.01, 50.0, "std of the fin point's u and v, px")
+    fin_height_bl: float = spec(0.20, 0.01, 1.0, "caudal-fin span as a fraction of body length")
+    body_length_rel_sigma: float = spec(0.2, 0.0, 2.0, "relative std of the fin-based length")
+    threads: int = spec(2, 1, 64, "onnxruntime intra-op threads (matcher: onnx)")
+    stereo: StereoMatchConfig = field(default_factory=StereoMatchConfig)
+
+    def __post_init__(self) -> None:
+        if self.matcher == "onnx" and not self.model_path:
+            raise ValueError("model_path: expected an ONNX file for matcher: onnx, found ''")
+        if self.subpixel_patch_px % 2 == 0:
+            raise ValueError(
+                f"subpixel_patch_px: expected an odd size, found {self.subpixel_patch_px}"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class PatchMatches:
+    """Keypoint matches between a left patch and a right strip (k matches), patch pixels.
+
+    Attributes:
+        left_px: (k, 2) keypoints in the left patch, px (OpenCV pixel-centre convention).
+        right_px: (k, 2) their partners in the right strip, px.
+        score: (k,) match confidence in [0, 1] (1 - normalised descriptor distance for
+            classical matchers, the model's score for learned ones).
+    """
+
+    left_px: FloatArray
+    right_px: FloatArray
+    score: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.left_px)
+
+    @staticmethod
+    def empty() -> PatchMatches:
+        """No matches."""
+        return PatchMatches(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
+
+
+class FeatureMatcher(Protocol):
+    """Pairs keypoints between a rectified left patch and a rectified right strip.
+
+    ``row_offset_px`` is the strip's top row minus the patch's top row and ``x_offset_px`` the
+    strip's left column minus the patch's left column (both in rectified pixels); a geometrically
+    consistent match has ``left_y == right_y + row_offset`` and a disparity
+    ``left_x - (right_x + x_offset)`` inside ``[d_lo_px, d_hi_px]``. Guided matchers use this;
+    others may ignore it (their matches are filtered afterwards).
+    """
+
+    name: str
+
+    def match(
+        self,
+        left: NDArray[np.uint8],
+        right: NDArray[np.uint8],
+        x_offset_px: float,
+        d_lo_px: float,
+        d_hi_px: float,
+        row_tolerance_px: float,
+    ) -> PatchMatches:
+        """Matches between the grey ``left`` patch and the grey ``right`` strip."""
+        ...
+
+
+def geometric_inliers(
+    left_rect_px: FloatArray,
+    right_rect_px: FloatArray,
+    d_lo_px: float,
+    d_hi_px: float,
+    row_tolerance_px: float,
+) -> NDArray[np.bool_]:
+    """(k,) matches consistent with rectified stereo: same row, positive disparity in the window.
+
+    Args:
+        left_rect_px: (k, 2) left keypoints, rectified left pixels.
+        right_rect_px: (k, 2) right keypoints, rectified right pixels.
+        d_lo_px: smallest disparity of the working range (its far end), px (> 0).
+        d_hi_px: largest disparity (the near end), px.
+        row_tolerance_px: largest ``|y_left - y_right|``, px.
+    """
+    d = left_rect_px[:, 0] - right_rect_px[:, 0]
+    dy = np.abs(left_rect_px[:, 1] - right_rect_px[:, 1])
+    return (dy <= row_tolerance_px) & (d > 0.0) & (d >= d_lo_px) & (d <= d_hi_px)
+
+
+@dataclass(frozen=True, slots=True)
+class RobustDisparity:
+    """The fin disparity from its inlier matches.
+
+    Attributes:
+        disparity_px: median of the inliers, px (NaN when too few).
+        sigma_px: its standard error, px.
+        n_inliers: matches kept by the MAD cut.
+        spread_px: robust sigma of the inlier disparities (1.4826 MAD), px.
+        inlier: (k,) which of the candidate matches were kept.
+    """
+
+    disparity_px: float
+    sigma_px: float
+    n_inliers: int
+    spread_px: float
+    inlier: NDArray[np.bool_]
+
+
+def robust_disparity(
+    disparity_px: FloatArray,
+    mad_cut: float,
+    min_mad_px: float,
+    sigma_match_px: float,
+    sigma_floor_px: float,
+    min_inliers: int,
+) -> RobustDisparity:
+    """Median of match disparities after a MAD outlier cut, with its standard error.
+
+    The cut keeps ``|d - median| <= mad_cut * max(1.4826 MAD, min_mad_px)``; the estimate is the
+    inliers' median and its standard error ``sqrt(floor^2 + (1.2533 max(sigma, sigma_match))^2
+    / n)``, so both the number and the spread of the inliers widen or narrow it.
+    """
+    d = np.asarray(disparity_px, dtype=np.float64).reshape(-1)
+    keep = np.isfinite(d)
+    if keep.sum() < min_inliers:
+        return RobustDisparity(float("nan"), float("nan"), 0, float("nan"), np.zeros(len(d), bool))
+    med = float(np.median(d[keep]))
+    mad = float(np.median(np.abs(d[keep] - med)))
+    scale = max(_MAD_TO_SIGMA * mad, min_mad_px)
+    keep &= np.abs(d - med) <= mad_cut * scale
+    n = int(keep.sum())
+    if n < min_inliers:
+        return RobustDisparity(float("nan"), float("nan"), n, float("nan"), keep)
+    di = d[keep]
+    med = float(np.median(di))
+    spread = _MAD_TO_SIGMA * float(np.median(np.abs(di - med)))
+    per_match = max(spread, sigma_match_px)
+    sigma = float(np.sqrt(sigma_floor_px**2 + (_MEDIAN_EFFICIENCY * per_match) ** 2 / n))
+    return RobustDisparity(med, sigma, n, spread, keep)
+
+
+# ---------------------------------------------------------------------------- classical matchers
+
+
+def _make_detector(name: str, max_features: int) -> cv2.Feature2D:
+    if name == "orb":
+        # Small patches: the default 31 px border would leave nothing of a distant fin.
+        return cv2.ORB.create(
+            nfeatures=max_features,
+            scaleFactor=1.3,
+            nlevels=3,
+            edgeThreshold=8,
+            patchSize=15,
+            fastThreshold=5,
+        )
+    if name == "sift":
+        return cv2.SIFT.create(nfeatures=max_features, contrastThreshold=0.01)
+    raise ValueError(f"matcher: expected orb or sift, found {name!r}")
+
+
+_POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
+
+
+def _pair_distances(
+    a: np.ndarray, b: np.ndarray, ia: IntArray, ib: IntArray, binary: bool
+) -> FloatArray:
+    """Descriptor distances of the pairs ``(a[ia[j]], b[ib[j]])``: Hamming bits or L2."""
+    if binary:
+        x = np.bitwise_xor(a[ia], b[ib])
+        bits: FloatArray = _POPCOUNT[x].sum(axis=1, dtype=np.int64).astype(np.float64)
+        return bits
+    diff = a[ia].astype(np.float64) - b[ib].astype(np.float64)
+    out: FloatArray = np.sqrt((diff * diff).sum(axis=1))
+    return out
+
+
+class ClassicalMatcher:
+    """OpenCV ORB or SIFT keypoints with guided matching along the rectified rows.
+
+    Only pairs on the same row (within the tolerance) and inside the disparity window compete;
+    a match is kept when it is the mutual best of its two keypoints and passes Lowe's ratio test
+    against the left keypoint's second-best feasible partner.
+    """
+
+    def __init__(self, name: str = "orb", max_features: int = 150, ratio_test: float = 0.85):
+        self.name = name
+        self.ratio_test = ratio_test
+        self._left = _make_detector(name, max_features)
+        self._right = _make_detector(name, 3 * max_features)
+        self._binary = name == "orb"
+        self._max_dist = 256.0 if name == "orb" else 512.0
+
+    def match(
+        self,
+        left: NDArray[np.uint8],
+        right: NDArray[np.uint8],
+        x_offset_px: float,
+        d_lo_px: float,
+        d_hi_px: float,
+        row_tolerance_px: float,
+    ) -> PatchMatches:
+        """Guided matches between the left patch and the right strip (patch pixels)."""
+        kl, dl = self._left.detectAndCompute(left, None)
+        if dl is None or len(kl) == 0:
+            return PatchMatches.empty()
+        kr, dr = self._right.detectAndCompute(right, None)
+        if dr is None or len(kr) == 0:
+            return PatchMatches.empty()
+        pl = np.array([k.pt for k in kl], dtype=np.float64)
+        pr = np.array([k.pt for k in kr], dtype=np.float64)
+        disp = pl[:, None, 0] - (pr[None, :, 0] + x_offset_px)
+        dy = np.abs(pl[:, None, 1] - pr[None, :, 1])
+        feasible = (dy <= row_tolerance_px + 0.5) & (disp >= d_lo_px) & (disp <= d_hi_px)
+        ia, ib = np.nonzero(feasible)
+        if len(ia) == 0:
+            return PatchMatches.empty()
+        # Only feasible pairs are compared (the row constraint leaves a few per cent of them).
+        dist = np.full(feasible.shape, np.inf)
+        dist[ia, ib] = _pair_distances(dl, dr, ia, ib, self._binary)
+        best = np.argmin(dist, axis=1)
+        rows = np.arange(len(pl))
+        d1 = dist[rows, best]
+        dist2 = dist.copy()
+        dist2[rows, best] = np.inf
+        d2 = dist2.min(axis=1)
+        mutual = np.argmin(dist, axis=0)[best] == rows
+        ok = np.isfinite(d1) & mutual & ((d1 <= self.ratio_test * d2) | ~np.isfinite(d2))
+        idx = np.flatnonzero(ok)
+        score = 1.0 - np.clip(d1[idx] / self._max_dist, 0.0, 1.0)
+        return PatchMatches(pl[idx], pr[best[idx]], score)
+
+
+def make_matcher(cfg: FeatureConfig) -> FeatureMatcher:
+    """The matcher ``cfg`` names: classical OpenCV, or the user's learned ONNX matcher."""
+    if cfg.matcher == "onnx":
+        from perception.learned_matcher import OnnxMatcher
+
+        return OnnxMatcher(cfg.model_path, cfg.threads)
+    return ClassicalMatcher(cfg.matcher, cfg.max_features, cfg.ratio_test)
+
+
+# ---------------------------------------------------------------------------- sub-pixel refinement
+
+
+def refine_matches(
+    left: NDArray[np.uint8],
+    right: NDArray[np.uint8],
+    left_px: FloatArray,
+    right_px: FloatArray,
+    patch_px: int,
+    radius_px: int = 2,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Sub-pixel right x of each match (k,) and which refinements succeeded.
+
+    A ``patch_px`` square around each left keypoint (rounded) is correlated (NCC) with the right
+    strip along the same row, at integer shifts within ``radius_px`` of the match; a parabola
+    through the peak and its neighbours gives the sub-pixel position. Failures (flat patch,
+    peak on the border, patch off the image) keep the matcher's x.
+    """
+    h = patch_px // 2
+    out = right_px[:, 0].copy()
+    ok = np.zeros(len(left_px), dtype=bool)
+    Hl, Wl = left.shape
+    Hr, Wr = right.shape
+    for k in range(len(left_px)):
+        xl, yl = round(left_px[k, 0]), round(left_px[k, 1])
+        xr, yr = round(right_px[k, 0]), yl  # rectified: the partner lies on the same row
+        if not (h <= xl < Wl - h and h <= yl < Hl - h):
+            continue
+        x0, x1 = xr - h - radius_px - 1, xr + h + radius_px + 2
+        if x0 < 0 or x1 > Wr or yr - h < 0 or yr + h + 1 > Hr:
+            continue
+        tmpl = left[yl - h : yl + h + 1, xl - h : xl + h + 1]
+        if float(tmpl.std()) < 2.0:
+            continue
+        strip = right[yr - h : yr + h + 1, x0:x1]
+        s = cv2.matchTemplate(strip, tmpl, cv2.TM_CCOEFF_NORMED)[0]
+        j = int(np.argmax(s))
+        if j == 0 or j == len(s) - 1:
+            continue
+        den = s[j - 1] - 2.0 * s[j] + s[j + 1]
+        delta = 0.5 * (s[j - 1] - s[j + 1]) / den if den < 0 else 0.0
+        # Template column j centres at x0 + j + h; the left keypoint's fractional part carries.
+        out[k] = x0 + j + delta + h + (left_px[k, 0] - xl)
+        ok[k] = True
+    return out, ok
+
+
+# ---------------------------------------------------------------------------- the route
+
+
+@dataclass(frozen=True, slots=True)
+class FeatureMatches:
+    """Per left detection, what the feature route found (n left detections).
+
+    Attributes:
+        left_index: (m,) left detections that gave an observation, in observation order.
+        n_matches: (n,) matches inside the box (before the geometric filter for learned ones).
+        n_inliers: (n,) matches kept for the disparity.
+        disparity_px: (n,) fin disparity, px (NaN where dropped).
+        sigma_disparity_px: (n,) its standard error, px.
+        spread_px: (n,) robust spread of the inlier disparities, px.
+    """
+
+    left_index: IntArray
+    n_matches: IntArray
+    n_inliers: IntArray
+    disparity_px: FloatArray
+    sigma_disparity_px: FloatArray
+    spread_px: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.left_index)
+
+
+class FeatureDepth:
+    """The feature-matching route on one stereo frame: ``process(left_image, ..., dets)``.
+
+    Same call as ``perception.depth.StereoDepth.process``; right detections are accepted and
+    ignored (the right image is searched along the rows instead).
+    """
+
+    name = "feature"
+
+    def __init__(
+        self,
+        calib: StereoCalibration,
+        cfg: FeatureConfig | None = None,
+        matcher: FeatureMatcher | None = None,
+    ) -> None:
+        self.calib = calib
+        self.cfg = cfg or FeatureConfig()
+        self.matcher = matcher if matcher is not None else make_matcher(self.cfg)
+        self.window_px = disparity_window_px(calib, self.cfg.stereo)
+
+    def _fin(
+        self, gl: NDArray[np.uint8], gr: NDArray[np.uint8], box: FloatArray
+    ) -> tuple[int, RobustDisparity]:
+        """(matches in the box, robust disparity) of one rectified left box."""
+        cfg, calib = self.cfg, self.calib
+        d_lo, d_hi = self.window_px
+        c = cfg.context_px
+        x1, y1, x2, y2 = (float(v) for v in box)
+        lx0, ly0 = np.floor(x1) - c, np.floor(y1) - c
+        w = int(np.ceil(x2) - np.floor(x1)) + 1 + 2 * c
+        h = int(np.ceil(y2) - np.floor(y1)) + 1 + 2 * c
+        left = calib.rectified_patch(gl, Frame.CAM_LEFT_OPTICAL, lx0, ly0, w, h)
+        rx0 = lx0 - np.ceil(d_hi)
+        rw = w + int(np.ceil(d_hi) - np.floor(d_lo))
+        right = calib.rectified_patch(gr, Frame.CAM_RIGHT_OPTICAL, rx0, ly0, rw, h)
+        x_off = float(rx0 - lx0)
+        m = self.matcher.match(left, right, x_off, d_lo, d_hi, cfg.row_tolerance_px)
+        empty = RobustDisparity(float("nan"), float("nan"), 0, float("nan"), np.zeros(0, bool))
+        if len(m) == 0:
+            return 0, empty
+        # Keep matches whose left keypoint lies inside the box (not in the context margin).
+        lp = m.left_px + np.array([lx0, ly0])
+        rp = m.right_px + np.array([rx0, ly0])
+        inside = ((lp[:, 0] >= x1 - 0.5) & (lp[:, 0] <= x2 + 0.5) & (lp[:, 1] >= y1 - 0.5)) & (
+            lp[:, 1] <= y2 + 0.5
+        )
+        inside &= m.score >= cfg.min_match_score
+        n_box = int(inside.sum())
+        if n_box == 0:
+            return 0, empty
+        lp, rp = lp[inside], rp[inside]
+        lpp, rpp = m.left_px[inside], m.right_px[inside]
+        if cfg.disparity == "box_centre_offset":
+            # The paper: x_r = mean(right) + (c_l - mean(left)), so d = mean(left x - right x).
+            d = lp[:, 0] - rp[:, 0]
+            if len(d) < cfg.min_inliers:
+                return n_box, empty
+            sd = float(np.std(d, ddof=1)) if len(d) > 1 else cfg.sigma_match_px
+            sigma = float(
+                np.hypot(cfg.sigma_floor_px, max(sd, cfg.sigma_match_px) / np.sqrt(len(d)))
+            )
+            return n_box, RobustDisparity(float(d.mean()), sigma, len(d), sd, np.ones(len(d), bool))
+        geo = geometric_inliers(lp, rp, d_lo, d_hi, cfg.row_tolerance_px)
+        lp, rp, lpp, rpp = lp[geo], rp[geo], lpp[geo], rpp[geo]
+        if cfg.subpixel and len(lp):
+            if len(lp) > cfg.max_refined:
+                best = np.argsort(-m.score[inside][geo], kind="stable")[: cfg.max_refined]
+                lp, rp, lpp, rpp = lp[best], rp[best], lpp[best], rpp[best]
+            xr, _ = refine_matches(left, right, lpp, rpp, cfg.subpixel_patch_px)
+            rp = rp.copy()
+            rp[:, 0] = xr + rx0
+        d = lp[:, 0] - rp[:, 0]
+        rd = robust_disparity(
+            d, cfg.mad_cut, cfg.min_mad_px, cfg.sigma_match_px, cfg.sigma_floor_px, cfg.min_inliers
+        )
+        return n_box, rd
+
+    def process(
+        self,
+        left_image: NDArray[np.uint8],
+        right_image: NDArray[np.uint8],
+        left: Detections,
+        right: Detections | None = None,
+    ) -> tuple[FishObservations, FeatureMatches]:
+        """Fish observations (left optical frame) and per-detection match statistics."""
+        n = len(left)
+        stats = FeatureMatches(
+            np.zeros(0, np.int64),
+            np.zeros(n, np.int64),
+            np.zeros(n, np.int64),
+            np.full(n, np.nan),
+            np.full(n, np.nan),
+            np.full(n, np.nan),
+        )
+        if n == 0:
+            return FishObservations.empty(left.stamp_s), stats
+        calib, cfg = self.calib, self.cfg
+        gl, gr = _grey(left_image), _grey(right_image)
+        boxes = calib.rectify_boxes(left.xyxy_px, Frame.CAM_LEFT_OPTICAL)
+        for k in range(n):
+            nb, rd = self._fin(gl, gr, boxes[k])
+            stats.n_matches[k] = nb
+            stats.n_inliers[k] = rd.n_inliers
+            stats.disparity_px[k] = rd.disparity_px
+            stats.sigma_disparity_px[k] = rd.sigma_px
+            stats.spread_px[k] = rd.spread_px
+        li = np.flatnonzero(np.isfinite(stats.disparity_px)).astype(np.int64)
+        stats = FeatureMatches(
+            li,
+            stats.n_matches,
+            stats.n_inliers,
+            stats.disparity_px,
+            stats.sigma_disparity_px,
+            stats.spread_px,
+        )
+        if len(li) == 0:
+            return FishObservations.empty(left.stamp_s), stats
+        sel = left.select(li)
+        if cfg.point == "mask_centroid":
+            masks = sel.masks if sel.masks is not None else segment_detections(left_image, sel)
+            pts = calib.rectify_points(mask_centroids(sel, masks), Frame.CAM_LEFT_OPTICAL)
+        else:
+            pts = calib.rectify_points(sel.centre_px, Frame.CAM_LEFT_OPTICAL)
+        p, cov = triangulate_rectified(
+            calib,
+            pts[:, 0],
+            pts[:, 1],
+            stats.disparity_px[li],
+            cfg.sigma_pixel_px,
+            stats.sigma_disparity_px[li],
+        )
+        ok = np.isfinite(p).all(axis=1)
+        bl, bl_sigma = body_length_from_fin(
+            calib,
+            boxes[li, 3] - boxes[li, 1],
+            p[:, 2],
+            cfg.fin_height_bl,
+            cfg.body_length_rel_sigma,
+        )
+        obs = FishObservations(
+            left.stamp_s,
+            Frame.CAM_LEFT_OPTICAL,
+            p[ok],
+            cov[ok],
+            sel.track_id[ok],
+            bl[ok],
+            bl_sigma[ok],
+            None if sel.gt_fish_id is None else sel.gt_fish_id[ok],
+        )
+        if not ok.all():
+            stats = FeatureMatches(
+                li[ok],
+                stats.n_matches,
+                stats.n_inliers,
+                stats.disparity_px,
+                stats.sigma_disparity_px,
+                stats.spread_px,
+            )
+        return obs, stats
