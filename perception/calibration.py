@@ -82,6 +82,19 @@ def _rotation(source: str, name: str, value: Any) -> FloatArray:
     return R
 
 
+def _slice_patch(image: np.ndarray, x0: int, y0: int, w: int, h: int) -> np.ndarray:
+    """``image[y0:y0+h, x0:x0+w]`` with zeros where the region leaves the image."""
+    H, W = image.shape[:2]
+    if x0 >= 0 and y0 >= 0 and x0 + w <= W and y0 + h <= H:
+        return image[y0 : y0 + h, x0 : x0 + w]
+    out = np.zeros((h, w, *image.shape[2:]), dtype=image.dtype)
+    sx0, sy0 = max(x0, 0), max(y0, 0)
+    sx1, sy1 = min(x0 + w, W), min(y0 + h, H)
+    if sx1 > sx0 and sy1 > sy0:
+        out[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = image[sy0:sy1, sx0:sx1]
+    return out
+
+
 @dataclass(frozen=True, slots=True)
 class StereoCalibration:
     """A calibrated stereo pair with its rectification.
@@ -335,6 +348,8 @@ class StereoCalibration:
         Only the region's pixels are remapped (bilinear), so the cost scales with the region,
         not the frame. Pixels that fall outside the raw image read as 0.
         """
+        if self._ideal and float(x0_px).is_integer() and float(y0_px).is_integer():
+            return _slice_patch(image, int(x0_px), int(y0_px), int(w_px), int(h_px))
         xs = np.arange(w_px, dtype=np.float32) + np.float32(x0_px)
         ys = np.arange(h_px, dtype=np.float32) + np.float32(y0_px)
         gx, gy = np.meshgrid(xs, ys)

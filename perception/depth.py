@@ -29,7 +29,6 @@ from perception.segment import mask_centroids, segment_detections
 from perception.stereo import (
     StereoMatchConfig,
     StereoMatches,
-    _grey,
     associate,
     refine_disparity,
     search_along_rows,
@@ -76,14 +75,15 @@ def _finish(
     v: NDArray[np.float64],
     d: NDArray[np.float64],
     sigma_d: NDArray[np.float64],
-) -> FishObservations:
+) -> tuple[FishObservations, NDArray[np.bool_]]:
+    """Triangulate; returns the observations and which input rows they kept (finite)."""
     p, cov = triangulate_rectified(calib, u, v, d, cfg.sigma_pixel_px, sigma_d)
     ok = np.isfinite(p).all(axis=1)
     boxes = calib.rectify_boxes(left.xyxy_px[li], Frame.CAM_LEFT_OPTICAL)
     bl, bl_sigma = body_length_from_fin(
         calib, boxes[:, 3] - boxes[:, 1], p[:, 2], cfg.fin_height_bl, cfg.body_length_rel_sigma
     )
-    return FishObservations(
+    obs = FishObservations(
         left.stamp_s,
         Frame.CAM_LEFT_OPTICAL,
         p[ok],
@@ -93,6 +93,11 @@ def _finish(
         bl_sigma[ok],
         None if left.gt_fish_id is None else left.gt_fish_id[li][ok],
     )
+    return obs, ok
+
+
+def _keep(m: StereoMatches, ok: NDArray[np.bool_]) -> StereoMatches:
+    return StereoMatches(m.left_index[ok], m.right_index[ok], m.cost[ok], m.right_box_rect_px[ok])
 
 
 def observations_from_detections(
@@ -106,7 +111,8 @@ def observations_from_detections(
     cr = 0.5 * (m.right_box_rect_px[:, :2] + m.right_box_rect_px[:, 2:])
     w = m.right_box_rect_px[:, 2] - m.right_box_rect_px[:, 0]
     sd = np.hypot(cfg.sigma_disparity_centroid_px, cfg.sigma_disparity_box_frac * w)
-    return _finish(calib, cfg, left, m.left_index, cl[:, 0], cl[:, 1], cl[:, 0] - cr[:, 0], sd)
+    obs, _ = _finish(calib, cfg, left, m.left_index, cl[:, 0], cl[:, 1], cl[:, 0] - cr[:, 0], sd)
+    return obs
 
 
 class StereoDepth:
@@ -137,7 +143,11 @@ class StereoDepth:
         left: Detections,
         right: Detections | None,
     ) -> tuple[FishObservations, StereoMatches]:
-        """Fish observations (left optical frame) and the stereo matches behind them."""
+        """Fish observations (left optical frame) and the stereo matches behind them.
+
+        Row k of the observations comes from row k of the matches (pairs whose disparity put
+        the point behind the camera are dropped from both).
+        """
         m = self.match(left, right, left_image, right_image)
         if len(m) == 0:
             return FishObservations.empty(left.stamp_s), m
@@ -148,8 +158,8 @@ class StereoDepth:
         if cfg.pipeline == "bbox_depth":
             cl = calib.rectify_points(left.centre_px[li], Frame.CAM_LEFT_OPTICAL)
             sd = np.hypot(cfg.sigma_disparity_centroid_px, cfg.sigma_disparity_box_frac * wr)
-            obs = _finish(calib, cfg, left, li, cl[:, 0], cl[:, 1], cl[:, 0] - cr_box[:, 0], sd)
-            return obs, m
+            obs, ok = _finish(calib, cfg, left, li, cl[:, 0], cl[:, 1], cl[:, 0] - cr_box[:, 0], sd)
+            return obs, _keep(m, ok)
         lsel = left.select(li)
         lmasks = lsel.masks if lsel.masks is not None else segment_detections(left_image, lsel)
         cl = calib.rectify_points(mask_centroids(lsel, lmasks), Frame.CAM_LEFT_OPTICAL)
@@ -165,12 +175,17 @@ class StereoDepth:
         lcb = 0.5 * (lbox[:, 0] + lbox[:, 2])
         d[~have_right] = lcb[~have_right] - cr_box[~have_right, 0]
         if cfg.refine:
-            gl, gr = _grey(left_image), _grey(right_image)
             for k in range(len(m)):
                 dk, score = refine_disparity(
-                    calib, gl, gr, lbox[k], float(d[k]), cfg.stereo.refine_radius_px
+                    calib,
+                    left_image,
+                    right_image,
+                    lbox[k],
+                    float(d[k]),
+                    cfg.stereo.refine_radius_px,
                 )
                 if np.isfinite(score) and score >= cfg.stereo.min_refine_ncc:
                     d[k] = dk
                     sd[k] = cfg.sigma_disparity_refined_px
-        return _finish(calib, cfg, left, li, cl[:, 0], cl[:, 1], d, sd), m
+        obs, ok = _finish(calib, cfg, left, li, cl[:, 0], cl[:, 1], d, sd)
+        return obs, _keep(m, ok)

@@ -3,8 +3,9 @@
 The paper prompted SAM ViT-B with each box (section 2.3.4); at ~0.1-0.9 s per frame that is the
 slow part of their SegmentDepth. Inside a tight fin box the problem is simpler: the fin is the
 region that differs from the water around it. The water colour is estimated from a ring just
-outside the box (the median, robust to neighbouring fish), each pixel's colour distance from it
-is thresholded with Otsu's method, and the connected component nearest the box centre is kept.
+outside the box (the median, robust to neighbouring fish), each pixel's colour distance from
+it (mean absolute difference over the channels) is thresholded with Otsu's method, and the
+connected component that is large and near the box centre is kept.
 That costs tens of microseconds per fin (``benchmarks/bench_perception.py``).
 """
 
@@ -16,10 +17,6 @@ from numpy.typing import NDArray
 
 from fishaware.frames import FloatArray
 from fishaware.types import Detections
-
-
-def _to_grey_float(image: np.ndarray) -> NDArray[np.float32]:
-    return np.asarray(image, dtype=np.float32)
 
 
 def segment_in_box(
@@ -41,22 +38,23 @@ def segment_in_box(
         return mask
     ox1, oy1 = max(x1 - ring_px, 0), max(y1 - ring_px, 0)
     ox2, oy2 = min(x2 + ring_px, W), min(y2 + ring_px, H)
-    outer = _to_grey_float(image[oy1:oy2, ox1:ox2])
-    inner_sel = np.zeros(outer.shape[:2], dtype=bool)
-    inner_sel[cy1 - oy1 : cy2 - oy1, cx1 - ox1 : cx2 - ox1] = True
-    ring = outer[~inner_sel]
-    if ring.size == 0:  # box fills the whole image: fall back to the box border
-        border = np.ones(outer.shape[:2], dtype=bool)
-        border[1:-1, 1:-1] = False
-        ring = outer[border]
-    bg = np.median(ring.reshape(len(ring), -1), axis=0)
-    inner = outer[cy1 - oy1 : cy2 - oy1, cx1 - ox1 : cx2 - ox1]
-    diff = inner - bg if inner.ndim == 2 else inner - bg[None, None, :]
-    dist = np.abs(diff) if inner.ndim == 2 else np.sqrt(np.sum(diff * diff, axis=2))
-    top = float(dist.max())
-    if top <= 1e-3:
+    outer = image[oy1:oy2, ox1:ox2]
+    ch = 1 if outer.ndim == 2 else outer.shape[2]
+    # Background: median of the ring around the box (top, bottom, left, right strips).
+    iy0, iy1, ix0, ix1 = cy1 - oy1, cy2 - oy1, cx1 - ox1, cx2 - ox1
+    strips = [outer[:iy0], outer[iy1:], outer[iy0:iy1, :ix0], outer[iy0:iy1, ix1:]]
+    ring = np.concatenate([s.reshape(-1, ch) for s in strips])
+    if len(ring) == 0:  # box fills the whole image: fall back to its border
+        ring = np.concatenate([outer[0].reshape(-1, ch), outer[-1].reshape(-1, ch)])
+    step = max(1, len(ring) // 512)
+    inner = np.ascontiguousarray(outer[iy0:iy1, ix0:ix1])
+    bgc = np.median(ring[::step], axis=0)
+    scalar = (*(float(v) for v in np.round(np.atleast_1d(bgc))), 0.0, 0.0, 0.0)[:4]
+    diff = cv2.absdiff(inner, scalar)
+    dist = diff if ch == 1 else cv2.transform(diff, np.full((1, ch), 1.0 / ch))
+    if int(dist.max()) <= 0:
         return mask
-    d8 = np.clip(dist * (255.0 / top), 0, 255).astype(np.uint8)
+    d8 = cv2.normalize(dist, None, 0, 255, cv2.NORM_MINMAX)
     _, fg = cv2.threshold(d8, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
     n, labels, stats, cents = cv2.connectedComponentsWithStats(fg, connectivity=8)
     if n <= 1:
@@ -84,9 +82,11 @@ def mask_centroids(dets: Detections, masks: tuple[NDArray[np.bool_], ...]) -> Fl
     out = dets.centre_px.copy()
     boxes = dets.box_int_px
     for i, m in enumerate(masks):
-        if m.size == 0 or not m.any():
+        if m.size == 0:
             continue
-        ys, xs = np.nonzero(m)
-        out[i, 0] = boxes[i, 0] + xs.mean()
-        out[i, 1] = boxes[i, 1] + ys.mean()
+        mo = cv2.moments(m.view(np.uint8), binaryImage=True)
+        if mo["m00"] <= 0:
+            continue
+        out[i, 0] = boxes[i, 0] + mo["m10"] / mo["m00"]
+        out[i, 1] = boxes[i, 1] + mo["m01"] / mo["m00"]
     return out

@@ -44,9 +44,9 @@ class StereoMatchConfig:
         0.15, 0.0, 2.0, "disparity window widened by this x box width (box-centre noise)"
     )
     sigma_row_frac: float = spec(0.06, 0.001, 1.0, "row-offset scale of the cost, x box height")
-    sigma_log_size: float = spec(0.15, 0.01, 2.0, "size-ratio scale of the cost (log ratio)")
+    sigma_log_size: float = spec(0.2, 0.01, 2.0, "size-ratio scale of the cost (log ratio)")
     sigma_appearance: float = spec(0.25, 0.01, 2.0, "appearance scale of the cost (1 - NCC)")
-    max_cost: float = spec(20.0, 0.1, 1000.0, "pairs costing more stay unmatched")
+    max_cost: float = spec(30.0, 0.1, 1000.0, "pairs costing more stay unmatched")
     min_search_ncc: float = spec(0.6, -1.0, 1.0, "row search: lowest NCC accepted as a match")
     refine_radius_px: float = spec(3.0, 1.0, 50.0, "sub-pixel refinement search radius, px")
     min_refine_ncc: float = spec(0.5, -1.0, 1.0, "refined disparity kept only above this NCC")
@@ -86,20 +86,28 @@ def disparity_window_px(calib: StereoCalibration, cfg: StereoMatchConfig) -> tup
 
 
 def _grey(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """One channel of an image or patch for correlation: green (most signal under water)."""
     if image.ndim == 3:
-        return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+        return np.ascontiguousarray(image[..., 1])
     return image
 
 
 def _descriptors(
     calib: StereoCalibration, grey: NDArray[np.uint8], boxes_rect: FloatArray, camera: Frame
 ) -> FloatArray:
-    """(n, DESC*DESC) zero-mean unit-norm descriptors of rectified box patches."""
+    """(n, DESC*DESC) zero-mean unit-norm descriptors of rectified box patches.
+
+    Each box is padded by a quarter of its size (at least 3 px) so that thin, edge-on fins
+    still carry some texture and context.
+    """
     out = np.zeros((len(boxes_rect), _DESC_PX * _DESC_PX), dtype=np.float64)
-    for i, (x1, y1, x2, y2) in enumerate(boxes_rect):
+    for i, (bx1, by1, bx2, by2) in enumerate(boxes_rect):
+        px = max(3.0, 0.25 * (bx2 - bx1))
+        py = max(3.0, 0.25 * (by2 - by1))
+        x1, y1, x2, y2 = bx1 - px, by1 - py, bx2 + px, by2 + py
         w = max(round(x2 - x1), 2)
         h = max(round(y2 - y1), 2)
-        patch = calib.rectified_patch(grey, camera, x1, y1, w, h)
+        patch = _grey(calib.rectified_patch(grey, camera, round(x1), round(y1), w, h))
         small = cv2.resize(patch, (_DESC_PX, _DESC_PX), interpolation=cv2.INTER_AREA)
         v = small.astype(np.float64).ravel()
         v -= v.mean()
@@ -137,8 +145,8 @@ def associate(
         feasible = cost < _INFEASIBLE
         rows = np.flatnonzero(feasible.any(axis=1))
         cols = np.flatnonzero(feasible.any(axis=0))
-        dl = _descriptors(calib, _grey(left_image), bl[rows], Frame.CAM_LEFT_OPTICAL)
-        dr = _descriptors(calib, _grey(right_image), br[cols], Frame.CAM_RIGHT_OPTICAL)
+        dl = _descriptors(calib, left_image, bl[rows], Frame.CAM_LEFT_OPTICAL)
+        dr = _descriptors(calib, right_image, br[cols], Frame.CAM_RIGHT_OPTICAL)
         ncc = dl @ dr.T
         app = ((1.0 - ncc) / cfg.sigma_appearance) ** 2
         sub = cost[np.ix_(rows, cols)]
@@ -161,12 +169,20 @@ def pair_costs(
     wl = np.maximum(bl[:, None, 2] - bl[:, None, 0], 1.0)
     wr = np.maximum(br[None, :, 2] - br[None, :, 0], 1.0)
     h = 0.5 * (hl + hr)
-    dy = cl[..., 1] - cr[..., 1]
+    # Row offset: the smallest of top, centre and bottom offsets, so that a fin cut by an
+    # occluder in one view (one edge moves) still lines up by its other edge.
+    dy = np.minimum.reduce(
+        [
+            np.abs(cl[..., 1] - cr[..., 1]),
+            np.abs(bl[:, None, 1] - br[None, :, 1]),
+            np.abs(bl[:, None, 3] - br[None, :, 3]),
+        ]
+    )
     d = cl[..., 0] - cr[..., 0]
     row_tol = cfg.row_tolerance_px + cfg.row_tolerance_frac * h
     # Box centres of a partly occluded or oblique fin disagree by a fraction of its width.
     margin = 2.0 + cfg.disparity_margin_frac * np.maximum(wl, wr)
-    feasible = (np.abs(dy) <= row_tol) & (d >= d_lo - margin) & (d <= d_hi + margin)
+    feasible = (dy <= row_tol) & (d >= d_lo - margin) & (d <= d_hi + margin)
     sigma_row = np.maximum(cfg.sigma_row_frac * h, 0.5)
     c = (
         (dy / sigma_row) ** 2
@@ -189,18 +205,18 @@ def search_along_rows(
     cfg: StereoMatchConfig,
 ) -> StereoMatches:
     """Find each left box in the right image by NCC along its rectified row (no right detector)."""
-    gl, gr = _grey(left_image), _grey(right_image)
     bl = calib.rectify_boxes(left.xyxy_px, Frame.CAM_LEFT_OPTICAL)
     d_lo, d_hi = disparity_window_px(calib, cfg)
     li, costs, boxes = [], [], []
-    for i, (x1, y1, x2, y2) in enumerate(bl):
-        w, h = max(round(x2 - x1), 3), max(round(y2 - y1), 3)
-        tmpl = calib.rectified_patch(gl, Frame.CAM_LEFT_OPTICAL, x1, y1, w, h)
+    for i, (bx1, by1, bx2, by2) in enumerate(bl):
+        x1, y1 = round(bx1), round(by1)
+        w, h = max(round(bx2 - bx1), 3), max(round(by2 - by1), 3)
+        tmpl = _grey(calib.rectified_patch(left_image, Frame.CAM_LEFT_OPTICAL, x1, y1, w, h))
         if float(tmpl.std()) < 1.0:
             continue
-        sx0 = np.floor(x1 - d_hi)
+        sx0 = int(np.floor(x1 - d_hi))
         sw = int(np.ceil(d_hi - d_lo)) + w + 1
-        strip = calib.rectified_patch(gr, Frame.CAM_RIGHT_OPTICAL, sx0, y1, sw, h)
+        strip = _grey(calib.rectified_patch(right_image, Frame.CAM_RIGHT_OPTICAL, sx0, y1, sw, h))
         scores = _ncc_row(tmpl, strip)
         k = int(np.argmax(scores))
         if scores[k] < cfg.min_search_ncc:
@@ -208,7 +224,7 @@ def search_along_rows(
         shift = (x1 - sx0) - k  # disparity of the box's left edge
         li.append(i)
         costs.append(1.0 - scores[k])
-        boxes.append([x1 - shift, y1, x2 - shift, y2])
+        boxes.append([bx1 - shift, by1, bx2 - shift, by2])
     return StereoMatches(
         np.asarray(li, np.int64),
         -np.ones(len(li), np.int64),
@@ -219,8 +235,8 @@ def search_along_rows(
 
 def refine_disparity(
     calib: StereoCalibration,
-    left_grey: NDArray[np.uint8],
-    right_grey: NDArray[np.uint8],
+    left_image: NDArray[np.uint8],
+    right_image: NDArray[np.uint8],
     box_left_rect_px: FloatArray,
     disparity0_px: float,
     radius_px: float,
@@ -232,15 +248,18 @@ def refine_disparity(
     neighbours gives the sub-pixel peak. Returns ``(disparity_px, peak_ncc)``; the peak is NaN
     when the patch is flat or the best shift lies on the search border.
     """
-    x1, y1, x2, y2 = (float(v) for v in box_left_rect_px)
-    w, h = max(round(x2 - x1), 3), max(round(y2 - y1), 3)
-    tmpl = calib.rectified_patch(left_grey, Frame.CAM_LEFT_OPTICAL, x1, y1, w, h)
+    bx1, by1, bx2, by2 = (float(v) for v in box_left_rect_px)
+    x1, y1 = round(bx1), round(by1)  # a whole-pixel origin: the shift, not the origin, matters
+    w, h = max(round(bx2 - bx1), 3), max(round(by2 - by1), 3)
+    tmpl = _grey(calib.rectified_patch(left_image, Frame.CAM_LEFT_OPTICAL, x1, y1, w, h))
     if float(tmpl.std()) < 1.0:
         return disparity0_px, float("nan")
     r = int(np.ceil(radius_px)) + 1
     d_int = round(disparity0_px)
     sx0 = x1 - d_int - r
-    strip = calib.rectified_patch(right_grey, Frame.CAM_RIGHT_OPTICAL, sx0, y1, w + 2 * r, h)
+    strip = _grey(
+        calib.rectified_patch(right_image, Frame.CAM_RIGHT_OPTICAL, sx0, y1, w + 2 * r, h)
+    )
     scores = _ncc_row(tmpl, strip)  # index k <-> disparity d_int + r - k
     k = int(np.argmax(scores))
     if k == 0 or k == len(scores) - 1:

@@ -39,6 +39,8 @@ from sim_tests.fish_geometry import (
 
 _BODY_CENTRE_SHIFT_BL = 0.04  # body ellipsoid spans -0.42 .. +0.50 BL about the fish centre
 _BODY_SEMI_LENGTH_BL = 0.46
+_FIN_SHADE = 0.35  # fin colour as a fraction of the body tint (salmon caudal fins are dark)
+MIN_CONTRAST_DN = 8.0  # ~3 sigma of the default sensor noise
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,8 +63,8 @@ class WaterOptics:
 
     @staticmethod
     def turbid() -> WaterOptics:
-        """Turbid water (c ~ 0.8/m), greener veiling light, more noise."""
-        return WaterOptics(0.8, (105.0, 115.0, 70.0), 0.3, 0.3, 3.0, 0.25)
+        """Turbid water (c ~ 0.6/m: fins fade out by ~3-4 m), greener veiling light, more noise."""
+        return WaterOptics(0.6, (105.0, 115.0, 70.0), 0.3, 0.3, 3.0, 0.25)
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,12 +76,16 @@ class ViewTruth:
             so a mask covering columns a..b gives ``a - 0.5 .. b + 0.5``); NaN if none.
         visible_px: (n,) visible fin pixel count.
         full_px: (n,) fin pixel count had nothing occluded it (inside the image).
+        contrast_dn: (n,) apparent contrast of the fin against the water behind it, DN
+            (``exp(-c r) |fin - veiling light|``, lit): below a few sigma of the sensor noise a
+            fin is not visible, however many pixels it covers.
         masks: per fish, the visible fin mask cropped to that row's ``box_int_px`` (empty if none).
     """
 
     xyxy_px: FloatArray
     visible_px: NDArray[np.int64]
     full_px: NDArray[np.int64]
+    contrast_dn: FloatArray
     masks: tuple[NDArray[np.bool_], ...]
 
     @property
@@ -107,13 +113,12 @@ class RenderedStereo:
     left: ViewTruth
     right: ViewTruth
 
-    def visible_in_both(self, min_px: int, min_fraction: float) -> NDArray[np.bool_]:
+    def visible_in_both(
+        self, min_px: int, min_fraction: float, min_contrast_dn: float = MIN_CONTRAST_DN
+    ) -> NDArray[np.bool_]:
         """(n,) fins visible enough in both images to be detected and matched."""
-        return (
-            (self.left.visible_px >= min_px)
-            & (self.right.visible_px >= min_px)
-            & (self.left.visible_fraction >= min_fraction)
-            & (self.right.visible_fraction >= min_fraction)
+        return detectable(self.left, min_px, min_fraction, min_contrast_dn) & detectable(
+            self.right, min_px, min_fraction, min_contrast_dn
         )
 
 
@@ -316,7 +321,7 @@ def _render_view(
             label = 2 * k + 1
         else:
             patch = np.empty((*sel.shape, 3), dtype=np.float32)
-            patch[:] = 0.55 * tint
+            patch[:] = _FIN_SHADE * tint
             rp, rz = _project(calib, f.fin_rays.reshape(-1, 3), camera)
             rp = rp.reshape(-1, 2, 2)
             thick = max(1, round(0.003 * calib.K1[0, 0] / max(float(rz.min()), 0.05)))
@@ -344,6 +349,16 @@ def _render_view(
     trans = np.exp(-water.attenuation_per_m * rng_m)
     bs = np.asarray(water.backscatter_bgr, dtype=np.float32)
     img = (colour * trans[..., None] + bs * (1.0 - trans[..., None])) * light[..., None]
+    contrast = np.zeros(n)
+    for k, f in enumerate(fish):
+        rect = fin_rects[k]
+        if rect is None:
+            continue
+        r_k = float(np.linalg.norm(f.fin_centre - origin))
+        yc, xc = (rect[1] + rect[3]) // 2, (rect[0] + rect[2]) // 2
+        lit = float(light[min(max(yc, 0), H - 1), min(max(xc, 0), W - 1)])
+        diff = float(np.mean(np.abs(_FIN_SHADE * base_colour[k] - bs)))
+        contrast[k] = np.exp(-water.attenuation_per_m * r_k) * diff * lit
     noise_sd = np.sqrt(water.read_noise_dn**2 + water.shot_noise_gain * np.maximum(img, 0.0))
     img += noise_sd * rng.standard_normal(img.shape, dtype=np.float32)
     out = np.clip(img + 0.5, 0, 255).astype(np.uint8)
@@ -375,7 +390,7 @@ def _render_view(
             max(-ib[0], 0) : max(-ib[0], 0) + sub.shape[1],
         ] = sub
         masks.append(crop)
-    return out, ViewTruth(boxes, vis, full_px, tuple(masks))
+    return out, ViewTruth(boxes, vis, full_px, contrast, tuple(masks))
 
 
 def render_stereo(
@@ -479,9 +494,15 @@ def camera_pose_looking_north(depth_m: float = 5.0) -> Pose:
     )
 
 
-def detectable(view: ViewTruth, min_px: int, min_fraction: float) -> NDArray[np.bool_]:
-    """(n,) fins a good detector would find in this image."""
-    return (view.visible_px >= min_px) & (view.visible_fraction >= min_fraction)
+def detectable(
+    view: ViewTruth, min_px: int, min_fraction: float, min_contrast_dn: float = MIN_CONTRAST_DN
+) -> NDArray[np.bool_]:
+    """(n,) fins a good detector would find in this image: big, unoccluded and contrasted."""
+    return (
+        (view.visible_px >= min_px)
+        & (view.visible_fraction >= min_fraction)
+        & (view.contrast_dn >= min_contrast_dn)
+    )
 
 
 def to_record(

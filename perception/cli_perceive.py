@@ -1,0 +1,144 @@
+"""``fishaware perceive``: 3D fish positions from a stereo recording, with a progress bar.
+
+Without ``--detector`` the recording must carry ``ground_truth.jsonl`` (a rendered recording):
+the ground-truth-driven detector stands in for a model, and the output says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from fishaware.config import ConfigError, load
+from perception.calib_io import load_calibration
+from perception.calibration import CalibrationError
+from perception.cli_calib import add_calibration_arguments
+from perception.detector import GROUND_TRUTH_FILE, Detector, GroundTruthDetector
+from perception.offline import (
+    RecordingWriter,
+    SourceError,
+    count_frames,
+    frames_image_folder,
+    frames_side_by_side,
+    frames_two_videos,
+)
+from perception.onnx_detector import ModelError, OnnxDetector
+from perception.runner import Perception, PerceptionConfig
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``fishaware perceive``."""
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--video", type=Path, help="side-by-side stereo video (left | right)")
+    src.add_argument("--left", type=Path, help="left video (with --right)")
+    src.add_argument("--images", type=Path, help="folder with left/ and right/ images")
+    parser.add_argument("--right", type=Path, help="right video (with --left)")
+    parser.add_argument("--calib", nargs="+", required=True, help="calibration file(s)")
+    add_calibration_arguments(parser)
+    parser.add_argument("--detector", type=Path, help="Ultralytics ONNX model (detect or segment)")
+    parser.add_argument(
+        "--pipeline", choices=("segment_depth", "bbox_depth"), default="segment_depth"
+    )
+    parser.add_argument("--config", type=Path, help="YAML with a 'perception' section")
+    parser.add_argument("--out", type=Path, default=Path("perceive_out"), help="output folder")
+    parser.add_argument("--fps", type=float, default=25.0, help="frame rate when unknown, Hz")
+    parser.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
+    parser.add_argument("--no-video", action="store_true", help="skip the annotated video")
+    parser.add_argument(
+        "--gt-box-jitter", type=float, default=0.0, help="ground-truth detector: box noise"
+    )
+
+
+def _source_folder(args: argparse.Namespace) -> Path:
+    if args.images is not None:
+        return Path(args.images)
+    return Path(args.video if args.video is not None else args.left).parent
+
+
+def run(args: argparse.Namespace) -> int:
+    """Process the recording; 0 on success, 1 with one sentence on bad input."""
+    from dataclasses import replace
+
+    from tqdm import tqdm
+
+    try:
+        calib = load_calibration(args.calib, args.translation_unit, args.image_size)
+        cfg = PerceptionConfig()
+        if args.config is not None:
+            cfg = load(PerceptionConfig, args.config, "perception")
+        cfg = replace(cfg, depth=replace(cfg.depth, pipeline=args.pipeline))
+        detector: Detector
+        if args.detector is not None:
+            detector = OnnxDetector(args.detector, cfg.detector)
+        else:
+            gt = _source_folder(args) / GROUND_TRUTH_FILE
+            if not gt.is_file():
+                print(
+                    f"perceive: no --detector given and no {GROUND_TRUTH_FILE} in "
+                    f"{gt.parent}: pass a model, or use a rendered recording",
+                    file=sys.stderr,
+                )
+                return 1
+            detector = GroundTruthDetector.load(gt, args.gt_box_jitter)
+        if args.left is not None and args.right is None:
+            print("perceive: --left needs --right", file=sys.stderr)
+            return 2
+        if args.video is not None:
+            frames, total = (
+                frames_side_by_side(args.video, args.fps),
+                count_frames("video", args.video),
+            )
+        elif args.left is not None:
+            frames, total = (
+                frames_two_videos(args.left, args.right, args.fps),
+                count_frames("video", args.left),
+            )
+        else:
+            frames, total = (
+                frames_image_folder(args.images, args.fps),
+                count_frames("images", args.images),
+            )
+        print(f"detector: {detector.name}")
+        print(f"pipeline: {args.pipeline}; calibration: {calib.source}")
+        perception = Perception(calib, detector, cfg)
+        writer = RecordingWriter(
+            args.out, detector.name, args.pipeline, not args.no_video, args.fps
+        )
+        if args.max_frames is not None and total is not None:
+            total = min(total, args.max_frames)
+        for i, frame in enumerate(tqdm(frames, total=total, unit="frame", file=sys.stderr)):
+            if args.max_frames is not None and i >= args.max_frames:
+                break
+            if (frame.left.shape[1], frame.left.shape[0]) != (
+                calib.image_width_px,
+                calib.image_height_px,
+            ):
+                print(
+                    f"perceive: frame {i}: expected {calib.image_width_px}x{calib.image_height_px} "
+                    f"images (calibration), found {frame.left.shape[1]}x{frame.left.shape[0]}",
+                    file=sys.stderr,
+                )
+                return 1
+            writer.add(frame, perception.step(frame))
+        s = writer.close()
+    except (CalibrationError, ConfigError, ModelError, SourceError) as exc:
+        print(f"perceive: {exc}", file=sys.stderr)
+        return 1
+    mean, sd = s["min_distance_mean_m"], s["min_distance_sd_m"]
+    print(
+        f"frames {s['frames']}, with fish {s['frames_with_fish']}, "
+        f"fish observations {s['fish_observations']}"
+    )
+    if mean is not None:
+        sd_txt = f" +- {sd:.3f}" if sd is not None else ""
+        print(f"closest fish per frame: {mean:.3f}{sd_txt} m (mean +- sd)")
+    print(
+        f"detector {s['detector_ms_per_frame']:.1f} ms/frame, "
+        f"rest {s['rest_ms_per_frame']:.1f} ms/frame"
+    )
+    print(
+        f"wrote {args.out}/observations.csv, closest.csv, summary.json"
+        + ("" if args.no_video else ", annotated.mp4")
+    )
+    return 0

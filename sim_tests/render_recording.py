@@ -1,0 +1,89 @@
+"""Write a rendered stereo recording to disk, in the layout ``fishaware perceive --images`` reads.
+
+``DIR/left/000000.png``, ``DIR/right/000000.png``, ``DIR/stamps.csv``, ``DIR/calib.yaml`` (the
+project format) and ``DIR/ground_truth.jsonl`` (one record per frame, what
+``perception.detector.GroundTruthDetector`` replays). Fish swim straight at their own speed, so
+the 2D tracker has something to follow. Run ``python -m sim_tests.render_recording DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from fishaware.rig import StereoRigConfig
+from perception.calib_io import save_project
+from perception.calibration import StereoCalibration
+from sim_tests.render import (
+    WaterOptics,
+    camera_pose_looking_north,
+    random_scene,
+    render_stereo,
+    to_record,
+)
+
+
+def write_recording(
+    out_dir: Path,
+    calib: StereoCalibration,
+    n_frames: int,
+    seed: int,
+    water: WaterOptics,
+    n_fish: int = 20,
+    fps: float = 25.0,
+    speed_m_s: float = 0.3,
+) -> Path:
+    """Render ``n_frames`` of a school swimming past the camera; returns ``out_dir``."""
+    rng = np.random.default_rng(seed)
+    T = camera_pose_looking_north()
+    centre, direction, bl, ids = random_scene(calib, T, rng, n_fish)
+    velocity = speed_m_s * direction / np.linalg.norm(direction, axis=1, keepdims=True)
+    (out_dir / "left").mkdir(parents=True, exist_ok=True)
+    (out_dir / "right").mkdir(parents=True, exist_ok=True)
+    save_project(calib, out_dir / "calib.yaml")
+    scale = calib.image_width_px / 1920.0
+    min_px = max(8, round(30 * scale**2))
+    with (
+        (out_dir / "ground_truth.jsonl").open("w", encoding="utf-8") as gt,
+        (out_dir / "stamps.csv").open("w", encoding="utf-8") as st,
+    ):
+        st.write("index,stamp_s\n")
+        for i in range(n_frames):
+            t = i / fps
+            beat = 0.3 * np.sin(2 * np.pi * 2.0 * t + ids)
+            r = render_stereo(
+                calib, T, centre + velocity * t, direction, bl, ids, water, rng, t, i, beat
+            )
+            assert r.frame.right is not None
+            cv2.imwrite(str(out_dir / "left" / f"{i:06d}.png"), r.frame.left)
+            cv2.imwrite(str(out_dir / "right" / f"{i:06d}.png"), r.frame.right)
+            gt.write(json.dumps(to_record(r, min_px)) + "\n")
+            st.write(f"{i},{t:.6f}\n")
+    return out_dir
+
+
+def main() -> int:
+    """Command-line entry: ``python -m sim_tests.render_recording DIR [--frames N] ...``."""
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--frames", type=int, default=50)
+    ap.add_argument("--fish", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scale", type=float, default=1.0, help="resolution x 1920x1200")
+    ap.add_argument("--turbid", action="store_true")
+    a = ap.parse_args()
+    calib = StereoCalibration.from_rig(StereoRigConfig())
+    if a.scale != 1.0:
+        calib = calib.scaled(a.scale)
+    water = WaterOptics.turbid() if a.turbid else WaterOptics.clear()
+    write_recording(a.out, calib, a.frames, a.seed, water, a.fish)
+    print(f"wrote {a.frames} frames to {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
