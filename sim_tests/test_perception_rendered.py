@@ -1,0 +1,178 @@
+"""Acceptance of the image pipeline on rendered stereo frames (issue 4)."""
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fishaware.cli import main as fishaware_main
+from fishaware.frames import Frame
+from fishaware.rig import StereoRigConfig
+from perception.calibration import StereoCalibration
+from perception.depth import DepthConfig, StereoDepth
+from perception.detector import GroundTruthDetector
+from sim_tests.render import (
+    WaterOptics,
+    camera_pose_looking_north,
+    random_scene,
+    render_stereo,
+    to_record,
+)
+from sim_tests.render_eval import RANGE_BANDS_M, score_frames
+from sim_tests.render_recording import write_recording
+
+# Half resolution (960x600): the claims below do not need full resolution, and it is 4x faster.
+CAL = StereoCalibration.from_rig(StereoRigConfig()).scaled(0.5)
+SEEDS = range(100, 108)
+
+
+@pytest.mark.parametrize("water_name", ["clear", "turbid"])
+def test_stereo_match_and_depth_accuracy_on_dense_rendered_schools(water_name: str):
+    water = WaterOptics.clear() if water_name == "clear" else WaterOptics.turbid()
+    scores = score_frames(CAL, SEEDS, water, n_fish=30)
+    seg, box = scores["segment_depth"], scores["bbox_depth"]
+    for name, s in scores.items():
+        bands = "  ".join(
+            f"{lo}-{hi} m: {100 * e:.2f}% (n={n})"
+            for (lo, hi), (e, n) in ((b, s.median_rel_error(*b)) for b in RANGE_BANDS_M)
+        )
+        print(
+            f"\n{water_name} {name}: fins visible in both {s.visible_both}, matched "
+            f"{100 * s.match_ratio:.1f}%, wrong {s.wrong}/{s.matches} = {100 * s.wrong_rate:.2f}%; "
+            f"median |range error| / range: {bands}"
+        )
+    # Dense: 30 fish per frame, 8 frames; turbid water hides the far ones.
+    assert seg.visible_both >= (150 if water_name == "clear" else 90)
+    assert seg.match_ratio >= 0.97
+    assert seg.wrong_rate <= 0.01
+    for lo, hi in RANGE_BANDS_M[:3]:
+        e_seg, n_seg = seg.median_rel_error(lo, hi)
+        e_box, _ = box.median_rel_error(lo, hi)
+        assert n_seg >= 10
+        assert e_seg <= 0.02
+        assert e_seg <= e_box
+
+
+def test_turbid_water_hides_far_fins_that_clear_water_shows():
+    T = camera_pose_looking_north()
+    counts = {}
+    for name, water in (("clear", WaterOptics.clear()), ("turbid", WaterOptics.turbid())):
+        rng = np.random.default_rng(7)
+        scene = random_scene(CAL, T, rng, 30, range_m=(3.0, 4.0))
+        r = render_stereo(CAL, T, *scene, water, rng)
+        counts[name] = int(r.visible_in_both(8, 0.5).sum())
+        print(
+            name,
+            "contrast DN",
+            np.round(np.sort(r.left.contrast_dn)[::6], 1),
+            "visible",
+            counts[name],
+        )
+    assert counts["clear"] >= 20 and counts["turbid"] <= counts["clear"] // 3
+
+
+def test_ground_truth_is_consistent_with_the_calibration():
+    T = camera_pose_looking_north()
+    rng = np.random.default_rng(3)
+    scene = random_scene(CAL, T, rng, 12, range_m=(0.8, 3.0))
+    beat = np.zeros(12)  # unbent fins: the fin centre is the shared caudal_fin_centre
+    r = render_stereo(CAL, T, *scene, WaterOptics.clear(), rng, tail_beat_rad=beat)
+    from sim_tests.fish_geometry import caudal_fin_centre
+
+    np.testing.assert_allclose(r.fin_position_world_m, caudal_fin_centre(*scene[:3]), atol=1e-9)
+    full = (
+        (r.left.visible_fraction > 0.99)
+        & (r.right.visible_fraction > 0.99)
+        & (r.left.visible_px > 60)
+    )
+    for view, cam in ((r.left, Frame.CAM_LEFT_OPTICAL), (r.right, Frame.CAM_RIGHT_OPTICAL)):
+        proj = CAL.project(r.fin_position_m, cam)
+        err = []
+        for k in np.flatnonzero(full):
+            m = view.masks[k]
+            ys, xs = np.nonzero(m)
+            b = view.xyxy_px[k]
+            x0, y0 = np.floor(b[0]), np.floor(b[1])
+            assert m.sum() == view.visible_px[k]
+            err.append(np.hypot(x0 + xs.mean() - proj[k, 0], y0 + ys.mean() - proj[k, 1]))
+        print(cam.value, "mask centroid vs projected fin centre, px:", np.round(err, 2))
+        assert np.median(err) < 1.0
+
+
+def test_row_search_needs_no_right_detector():
+    T = camera_pose_looking_north()
+    ok = total = wrong = 0
+    for seed in range(3):
+        rng = np.random.default_rng(200 + seed)
+        r = render_stereo(CAL, T, *random_scene(CAL, T, rng, 20), WaterOptics.clear(), rng)
+        det = GroundTruthDetector([to_record(r, 8)], 0.03, seed)
+        left = det.detect(r.frame.left, 0.0, Frame.CAM_LEFT_OPTICAL)
+        both = r.visible_in_both(8, 0.5)
+        sd = StereoDepth(CAL, DepthConfig(right_source="search"))
+        obs, _ = sd.process(r.frame.left, r.frame.right, left, None)
+        for fid, p in zip(obs.gt_fish_id, obs.position_m, strict=True):
+            k = int(np.flatnonzero(r.fish_id == fid)[0])
+            if not both[k]:
+                continue
+            rel = abs(np.linalg.norm(p) - np.linalg.norm(r.fin_position_m[k])) / np.linalg.norm(
+                r.fin_position_m[k]
+            )
+            ok += rel < 0.05
+            wrong += rel >= 0.05
+        total += int(both.sum())
+    print(f"row search: {ok}/{total} fins within 5 % of range, {wrong} off")
+    assert ok >= 0.85 * total
+
+
+def test_perceive_cli_on_a_rendered_recording(tmp_path: Path, capsys):
+    rec = write_recording(tmp_path / "rec", CAL.scaled(0.5), 4, 11, WaterOptics.clear(), 12)
+    out = tmp_path / "out"
+    rc = fishaware_main(
+        ["perceive", "--images", str(rec), "--calib", str(rec / "calib.yaml"), "--out", str(out)]
+    )
+    text = capsys.readouterr().out
+    print(text)
+    assert rc == 0
+    assert "ground-truth boxes (rendered recording; no detector model)" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 4 and summary["fish_observations"] > 10
+    rows = (out / "observations.csv").read_text().splitlines()
+    assert rows[0].startswith("frame,stamp_s,track_id,x_m")
+    # The closest-fish distances written per frame agree with the observations.
+    closest = [
+        float(line.split(",")[3]) for line in (out / "closest.csv").read_text().splitlines()[1:]
+    ]
+    per_frame: dict[int, float] = {}
+    for line in rows[1:]:
+        f = line.split(",")
+        per_frame[int(f[0])] = min(per_frame.get(int(f[0]), 1e9), float(f[6]))
+    np.testing.assert_allclose(closest, [per_frame[i] for i in range(4)], atol=1e-4)
+    assert summary["min_distance_mean_m"] == pytest.approx(np.mean(closest), abs=1e-4)
+    assert (out / "annotated.mp4").stat().st_size > 1000
+    # Track ids persist: most fish keep one id over the 4 frames.
+    ids = {}
+    for line in rows[1:]:
+        f = line.split(",")
+        if int(f[2]) >= 0:
+            ids.setdefault(int(f[-1]), set()).add(int(f[2]))
+    assert sum(len(v) == 1 for v in ids.values()) >= 0.8 * len(ids)
+
+
+def test_calib_check_cli(tmp_path: Path, capsys):
+    from perception.calib_io import save_project
+
+    good = tmp_path / "c.yaml"
+    save_project(StereoCalibration.from_rig(StereoRigConfig()), good)
+    assert fishaware_main(["calib", "check", str(good)]) == 0
+    text = capsys.readouterr().out
+    print(text)
+    assert re.search(r"baseline\s+42\.00 mm", text)
+    assert re.search(r"0\.50\s+110\.99\s+0\.0045", text)  # f b / Z and Z^2 / (f b)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(good.read_text().replace("translation_unit: m", "translation_unit: mm"))
+    assert fishaware_main(["calib", "check", str(bad)]) == 1
+    err = capsys.readouterr().err
+    print(err)
+    assert "bad.yaml: T: expected a baseline of 5-2000 mm, found 0.042 mm" in err
