@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 
 from fishaware.frames import FloatArray
 from fishaware.types import IntArray
@@ -85,10 +87,23 @@ def associate(
     rows, ti_local = np.unique(ti, return_inverse=True)
     cols, oi_local = np.unique(oi, return_inverse=True)
     nr, nc = len(rows), len(cols)
-    cost = np.full((nr + nc, nc), _FORBIDDEN)
-    cost[ti_local, oi_local] = cost_pairs
-    cost[nr + np.arange(nc), np.arange(nc)] = new_track_cost
-    r, c = linear_sum_assignment(cost)
+    # Sparse assignment (LAPJVsp): only gated pairs and the newcomer options are edges. Every
+    # column is matched exactly once, so shifting all weights by one constant (to make them
+    # positive, as the solver needs) does not change the optimum.
+    weights = np.concatenate([cost_pairs, np.full(nc, new_track_cost)])
+    finite = np.isfinite(weights)
+    shift = 1.0 - float(weights[finite].min())
+    r_idx = np.concatenate([ti_local, nr + np.arange(nc)])[finite]
+    c_idx = np.concatenate([oi_local, np.arange(nc)])[finite]
+    graph = csr_matrix((weights[finite] + shift, (r_idx, c_idx)), shape=(nr + nc, nc))
+    try:
+        r, c = min_weight_full_bipartite_matching(graph)
+    except ValueError:  # no full matching: an infinite newcomer cost left a column unmatched
+        dense = np.full((nr + nc, nc), _FORBIDDEN)
+        dense[r_idx, c_idx] = weights[finite] + shift
+        r, c = linear_sum_assignment(dense)
+        keep = dense[r, c] < _FORBIDDEN
+        r, c = r[keep], c[keep]
     ok = r < nr
     r, c = r[ok], c[ok]
     d2_full = np.full((len(rows), len(cols)), np.nan)
