@@ -34,3 +34,36 @@ mission:
   depth_m: 8.0
   start_deg: 0.0
   end_deg: 60.0
+
+# Estimation (estimation/, docs/estimation.md): vehicle pose history and the 3D fish tracker.
+# Process noise is a white-acceleration amplitude, (m/s^2)/sqrt(Hz); times are seconds.
+estimation:
+  pose_history:
+    duration_s: 5.0  # oldest pose kept, s before the newest one
+    max_samples: 4000  # most poses kept (older ones are dropped)
+    future_tolerance_s: 0.05  # images up to this much newer than the newest pose: extrapolated
+    max_gap_s: 0.5  # two poses further apart than this are not interpolated between, s
+  tracker:
+    model: imm  # cv: constant velocity; imm: quiet + manoeuvring constant-velocity modes
+    accel_noise_m_s2: 0.2  # cv model and imm quiet mode, (m/s^2)/sqrt(Hz)
+    manoeuvre_accel_noise_m_s2: 1.0  # imm manoeuvring mode, (m/s^2)/sqrt(Hz)
+    quiet_sojourn_s: 4.0  # imm: mean time a fish stays in the quiet mode, s
+    manoeuvre_sojourn_s: 1.0  # imm: mean time a fish stays in the manoeuvring mode, s
+    initial_manoeuvre_probability: 0.2  # imm: probability of the manoeuvring mode for a new track
+    initial_velocity_sigma_m_s: 0.6  # per-axis velocity standard deviation of a new track, m/s
+    gate_probability: 0.9995  # chi-square (3 dof) probability of the Mahalanobis gate
+    id_hint_bonus: 8.0  # cost -/+ (squared Mahalanobis units) for a same/different 2D id
+    new_track_density_m3: 0.05  # new fish + clutter fixes per m^3 per frame (newcomer cost)
+    confirm_after_s: 0.3  # a tentative track is confirmed once it has been seen over this span, s
+    tentative_timeout_s: 0.4  # a tentative track unseen for this long is deleted, s
+    coast_after_s: 0.3  # a confirmed track unseen for this long is coasting, s
+    delete_after_s: 2.0  # a confirmed track unseen for this long is deleted, s
+    max_position_sigma_m: 3.0  # delete a track whose position sigma grows past this, m
+    stamp_future_tolerance_s: 0.1  # refuse observations stamped this much after now_s, s
+    max_tracks: 1000  # most tracks held; further new fish are counted
+    fish_weight_g: 1084.0  # population prior: mean fish weight, g
+    condition_factor: 1.27  # Fulton's K = 100 W[g] / L[cm]^3; 1.27: 1084 g -> 0.440 m
+    body_length_prior_sigma_m: 0.07  # population prior: body length standard deviation, m
+    body_length_default_sigma_m: 0.06  # sigma of a size measurement given without one, m
+    body_length_sigma_floor_m: 0.01  # the refined body length is never claimed better than this, m
+    body_length_range_m: [0.05, 2.0]  # size measurements outside this range are ignored, m

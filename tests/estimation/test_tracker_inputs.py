@@ -138,3 +138,12 @@ def test_config_errors_name_the_key():
         from_mapping(EstimationConfig, {"tracker": {"delete_after_s": 0.1}}, "x.yaml")
     with pytest.raises(ConfigError, match=r"pose_history\.duration_s"):
         from_mapping(EstimationConfig, {"pose_history": {"duration_s": -1}}, "x.yaml")
+
+
+def test_shipped_default_config_has_the_estimation_defaults():
+    from pathlib import Path
+
+    from fishaware.config import load
+
+    path = Path(__file__).resolve().parents[2] / "fishaware" / "config" / "default.yaml"
+    assert load(EstimationConfig, path, "estimation") == EstimationConfig()
