@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from fishaware.frames import FloatArray
+from fishaware.types import BoolArray
 
 
 def fuse_body_length(
@@ -23,7 +24,7 @@ def fuse_body_length(
     default_sigma_m: float,
     sigma_floor_m: float,
     valid_range_m: tuple[float, float],
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+) -> tuple[FloatArray, FloatArray, BoolArray]:
     """Fuse one size measurement (or none) per track into its body-length estimate.
 
     Args:
@@ -47,6 +48,7 @@ def fuse_body_length(
     r = sigma * sigma
     gain = np.where(used, var_m2 / (var_m2 + r), 0.0)
     innovation = np.where(used, measured_m - mean_m, 0.0)
-    mean_new = mean_m + gain * innovation
+    mean_new: FloatArray = mean_m + gain * innovation
     var_new = np.maximum((1.0 - gain) * var_m2, sigma_floor_m * sigma_floor_m)
-    return mean_new, np.where(used, var_new, var_m2), used
+    var_out: FloatArray = np.where(used, var_new, var_m2)
+    return mean_new, var_out, used

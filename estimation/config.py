@@ -33,7 +33,7 @@ def body_length_from_weight_m(weight_g: float, condition_factor: float) -> float
             f"body length prior: expected positive weight_g and condition_factor, "
             f"found {weight_g} and {condition_factor}"
         )
-    length_cm = (100.0 * weight_g / condition_factor) ** (1.0 / 3.0)
+    length_cm = float((100.0 * weight_g / condition_factor) ** (1.0 / 3.0))
     return length_cm / 100.0
 
 

@@ -108,11 +108,13 @@ def kf_update(
 
 def mahalanobis_sq(y: FloatArray, S: FloatArray) -> FloatArray:
     """Squared Mahalanobis distances ``y^T S^-1 y`` for (..., k) residuals and (..., k, k) S."""
-    return np.einsum("...i,...i->...", y, np.linalg.solve(S, y[..., None])[..., 0])
+    d2: FloatArray = np.einsum("...i,...i->...", y, np.linalg.solve(S, y[..., None])[..., 0])
+    return d2
 
 
 def gaussian_log_likelihood(y: FloatArray, S: FloatArray) -> FloatArray:
     """Log density of residuals ``y`` (..., k) under zero-mean normals with covariance ``S``."""
     k = y.shape[-1]
     _, logdet = np.linalg.slogdet(S)
-    return -0.5 * (mahalanobis_sq(y, S) + logdet + k * np.log(2.0 * np.pi))
+    ll: FloatArray = -0.5 * (mahalanobis_sq(y, S) + logdet + k * np.log(2.0 * np.pi))
+    return ll

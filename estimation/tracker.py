@@ -27,10 +27,10 @@ from estimation.imm import combine, imm_predict, imm_update
 from estimation.pose_history import PoseHistory
 from fishaware.frames import FloatArray, Frame
 from fishaware.pose import Pose
-from fishaware.types import FishObservations, FishTracks, IntArray, TrackStatus
+from fishaware.types import BoolArray, FishObservations, FishTracks, IntArray, TrackStatus
 
 
-def valid_covariances(cov_m2: FloatArray, rtol: float = 1e-9) -> np.ndarray:
+def valid_covariances(cov_m2: FloatArray, rtol: float = 1e-9) -> BoolArray:
     """(n,) bool: each (3, 3) covariance is finite, symmetric and positive-definite."""
     if len(cov_m2) == 0:
         return np.zeros(0, dtype=bool)
@@ -39,7 +39,8 @@ def valid_covariances(cov_m2: FloatArray, rtol: float = 1e-9) -> np.ndarray:
     scale = np.max(np.abs(safe), axis=(1, 2))
     sym = np.max(np.abs(safe - np.swapaxes(safe, 1, 2)), axis=(1, 2)) <= rtol * scale + 1e-300
     eig_min = np.linalg.eigvalsh(0.5 * (safe + np.swapaxes(safe, 1, 2)))[:, 0]
-    return finite & sym & (eig_min > 0.0)
+    ok: BoolArray = finite & sym & (eig_min > 0.0)
+    return ok
 
 
 class FishTracker:
@@ -209,7 +210,7 @@ class FishTracker:
 
     def _fuse_size(
         self, obs: FishObservations, rows: IntArray, ti: IntArray
-    ) -> tuple[FloatArray, FloatArray, np.ndarray]:
+    ) -> tuple[FloatArray, FloatArray, BoolArray]:
         c = self.cfg
         mean, var, used = fuse_body_length(
             self.bl_mean_m[ti],
