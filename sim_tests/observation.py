@@ -156,16 +156,21 @@ class StereoObservationModel:
         fin_w = caudal_fin_centre(centre_m, direction, body_length_m)
         fin_left = T_world_left.inverse().apply(fin_w) if len(fin_w) else np.zeros((0, 3))
         in_view = self._in_image(fin_left)
+        # Only fish whose body can reach into the view volume matter (as fins or occluders).
+        L = np.asarray(body_length_m, dtype=float)
+        body_left = T_world_left.inverse().apply(centre_m) if len(L) else np.zeros((0, 3))
+        reach = float(L.max()) + self.rig.baseline_m if len(L) else 0.0
+        near = np.flatnonzero(
+            (body_left[:, 2] > -reach)
+            & (np.linalg.norm(body_left, axis=1) <= self.cfg.max_range_m + reach)
+        )
+        sub = (centre_m[near], direction[near], L[near], np.asarray(fish_id)[near])
         dets = []
         for T_world_cam, cam in (
             (T_world_left, Frame.CAM_LEFT_OPTICAL),
             (T_world_right, Frame.CAM_RIGHT_OPTICAL),
         ):
-            dets.append(
-                self._one_image(
-                    stamp_s, T_world_cam, cam, centre_m, direction, body_length_m, fish_id
-                )
-            )
+            dets.append(self._one_image(stamp_s, T_world_cam, cam, *sub))
         return SimStereoDetections(
             stamp_s,
             dets[0],
