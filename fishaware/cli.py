@@ -16,6 +16,10 @@ from collections.abc import Sequence
 # name -> (module, one-line help). Add a line here when a package gains a subcommand.
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("sim_tests.cli_sim", "run a simulated scenario and write metrics, report and plots"),
+    "evaluate": (
+        "perception.evaluate_cli",
+        "run several perception pipelines on recordings: the paper's tables and plots",
+    ),
     "perceive": ("perception.cli_perceive", "3D fish positions from a stereo recording"),
     "calib": ("perception.cli_calib", "check a stereo calibration: `fishaware calib check FILE...`"),
     "ros": ("bridge.ros.launch", "ROS 2 Jazzy node graph: `fishaware ros launch [--sim]`"),
