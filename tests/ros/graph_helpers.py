@@ -5,12 +5,71 @@ range the graph reports can be checked against ``f b / d``. ``BlobDetector`` fin
 thresholding (it stands in for the user's fin model in a test; it is not a fish detector).
 """
 
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import cv2
 import numpy as np
+import yaml
 
 from fishaware.types import Detections
 
 WIDTH_PX, HEIGHT_PX = 640, 400
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def ros_env():
+    """The environment for a graph subprocess: this run's ROS domain, loopback discovery."""
+    env = {k: v for k, v in os.environ.items() if k != "_ROS_WHEELS_BOOTSTRAP_COMPLETE"}
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONPATH"] = str(ROOT)
+    return env
+
+
+def small_config(path, **sections):
+    """The shipped default config at 640x400 (no perception section), sections updated."""
+    base = yaml.safe_load((ROOT / "fishaware/config/default.yaml").read_text())
+    base["rig"].update(image_width_px=WIDTH_PX, image_height_px=HEIGHT_PX)
+    base.pop("perception", None)
+    for name, values in sections.items():
+        base.setdefault(name, {}).update(values)
+    path.write_text(yaml.safe_dump(base))
+    return path
+
+
+def start_launch(*args):
+    """``fishaware ros launch ARGS`` in its own process (stdout+stderr captured as text)."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "fishaware.cli", "ros", "launch", *args],
+        cwd=ROOT, env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+
+
+def stop_launch(proc, timeout_s=10.0):
+    """One SIGINT; returns (exit code, seconds to exit, output). Kills it if it hangs."""
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+        return None, time.monotonic() - t0, out
+    return proc.returncode, time.monotonic() - t0, out
+
+
+def wait_for(node, condition, timeout_s):
+    """Spin ``node`` until ``condition()`` or the timeout; returns ``condition()``."""
+    import rclpy
+
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end and not condition():
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return condition()
 
 
 class BlobDetector:
