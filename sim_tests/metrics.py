@@ -4,7 +4,8 @@ Clearance is measured from the vehicle's hull (an upright cylinder: the hull cir
 ``VehicleBodyConfig.hull_radius_m``, ``height_m`` tall) to the nearest point of each fish's body
 (a capsule BL long, ``BODY_WIDTH_BL * BL`` thick, along its swimming direction), and expressed in
 that fish's own body lengths. ``min_clearance_body_lengths`` is the smallest such value over all
-fish and all recorded steps. The schema of the result is documented in ``docs/simulator.md``.
+fish and all recorded steps; with ``vehicle.present: false`` none is recorded (null). The schema
+of the result is documented in ``docs/simulator.md``.
 """
 
 from __future__ import annotations
@@ -85,9 +86,12 @@ class MetricsRecorder:
         """
         m = self.cfg.metrics
         L = school.body_length_m
-        reach = m.histogram_max_bl * float(L.max()) if len(L) else 0.0
-        d_m, _ = body_distance(vehicle, school.centre_m, school.direction, L, reach)
-        d_bl = d_m / L
+        if self.cfg.vehicle.present:
+            reach = m.histogram_max_bl * float(L.max()) if len(L) else 0.0
+            d_m, _ = body_distance(vehicle, school.centre_m, school.direction, L, reach)
+            d_bl = d_m / L
+        else:  # the fish ignore an absent vehicle: no clearance to measure
+            d_m = d_bl = np.zeros(0)
         i = int(np.argmin(d_bl)) if len(d_bl) else -1
         self.t_s.append(now_s)
         self.min_clearance_bl.append(float(d_bl[i]) if i >= 0 else math.inf)

@@ -41,7 +41,7 @@ def _top_view(res: RunResult, path: Path) -> None:
     a = np.linspace(0, 2 * np.pi, 361)
     ax.plot(c[1] + R * np.sin(a), c[0] + R * np.cos(a), color="0.3", lw=1.5, label="net")
     track = np.asarray(rec.path_m)
-    if len(track):
+    if len(track) and cfg.vehicle.present:
         ax.plot(track[:, 1], track[:, 0], color="crimson", lw=2.0, label="vehicle path")
         ax.plot(track[0, 1], track[0, 0], "o", color="crimson", ms=7, label="start")
         ax.plot(track[-1, 1], track[-1, 0], "s", color="crimson", ms=7, mfc="white", label="end")

@@ -16,6 +16,8 @@ from sim_tests.objects import ObjectConfig, Shape
 from sim_tests.runner import run_scenario
 from sim_tests.scenario import load_scenario
 
+pytestmark = pytest.mark.slow
+
 # case: (shape, width/diameter m, height m, colour, sonar reference mean m)
 CASES = {
     "BY": ("cylinder", 0.6, 0.6, "yellow", 1.72),

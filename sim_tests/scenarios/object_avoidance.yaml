@@ -24,4 +24,4 @@ vehicle:
 objects:
   - {name: BY, shape: cylinder, width_m: 0.6, height_m: 0.6, position_m: [5.0, 0.0, 8.0], colour: yellow}
 mission: {kind: hold}
-metrics: {object_warmup_s: 20.0, observe_every_s: 0.0}
+metrics: {object_warmup_s: 20.0, observe_every_s: 0.0, density_cell_m: 0.5}
