@@ -93,7 +93,10 @@ class OnnxDepthModel:
             raise ModelError(
                 f"{self.path}: expected one input [1, 3, H, W], found {describe_io(self.session)}"
             )
-        if len(outs[0].shape) not in (3, 4):
+        oshape = outs[0].shape
+        if len(oshape) not in (3, 4) or (
+            len(oshape) == 4 and isinstance(oshape[1], int) and oshape[1] != 1
+        ):
             raise ModelError(
                 f"{self.path}: expected an output [1, H, W] or [1, 1, H, W], "
                 f"found {describe_io(self.session)}"
