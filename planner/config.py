@@ -35,8 +35,8 @@ class PlannerConfig:
     weight_yaw_accel: float = spec(0.1, 1e-6, 1e6, "control effort (yaw acceleration), s^4/rad^2")
     weight_smoothness: float = spec(2.0, 0.0, 1e6, "change of acceleration between stages")
     terminal_weight_factor: float = spec(4.0, 0.0, 1e4, "extra weight on the last stage's tracking")
-    slack_linear_weight: float = spec(2e3, 0.0, 1e9, "soft-constraint slack penalty, 1/m")
-    slack_quadratic_weight: float = spec(2e4, 0.0, 1e9, "soft-constraint slack penalty, 1/m^2")
+    slack_linear_weight: float = spec(500.0, 0.0, 1e9, "soft-constraint slack penalty, 1/m")
+    slack_quadratic_weight: float = spec(200.0, 0.0, 1e9, "soft-constraint slack penalty, 1/m^2")
 
     # Fish standoff.
     standoff_body_lengths: float = spec(
@@ -81,8 +81,8 @@ class PlannerConfig:
     scp_tolerance_m: float = spec(0.005, 1e-6, 1.0, "SCP stops when the plan moves less than this")
     time_budget_s: float = spec(0.08, 0.0, 10.0, "over this solve time the plan is discarded, s")
     verify_tolerance_m: float = spec(0.005, 0.0, 1.0, "allowed hard-minimum shortfall in checks, m")
-    osqp_eps_abs: float = spec(1e-4, 1e-10, 1e-1, "OSQP absolute tolerance")
-    osqp_eps_rel: float = spec(1e-4, 1e-10, 1e-1, "OSQP relative tolerance")
+    osqp_eps_abs: float = spec(3e-4, 1e-10, 1e-1, "OSQP absolute tolerance")
+    osqp_eps_rel: float = spec(3e-4, 1e-10, 1e-1, "OSQP relative tolerance")
     osqp_max_iter: int = spec(4000, 10, 1000000, "OSQP iteration limit")
     osqp_polish: bool = spec(True, doc="OSQP solution polishing (exact active set)")
 

@@ -66,6 +66,7 @@ class PlanResult:
         scp_iterations: QPs solved this tick.
         scp_converged: the last SCP step moved the plan less than ``scp_tolerance_m``.
         qp_status: OSQP's status text of the last QP ("" if none ran).
+        qp_iterations: ADMM iterations summed over this tick's QPs.
         max_soft_violation_m: largest planned shortfall from a soft standoff, m.
         detail: one sentence on why a fallback was chosen ("" for OK).
     """
@@ -84,6 +85,7 @@ class PlanResult:
     scp_iterations: int = 0
     scp_converged: bool = False
     qp_status: str = ""
+    qp_iterations: int = 0
     max_soft_violation_m: float = 0.0
     detail: str = ""
     extras: dict[str, float] = field(default_factory=dict)
@@ -193,12 +195,14 @@ class Planner:
         self.last_initial_guess = (X_lin.copy(), U_lin.copy())
         converged = False
         iters = 0
+        admm = 0
         while True:
             normals = fish_normals(X_lin[:, :3], F)
             qp.update(x0, q_track, cap, net_normals(X_lin[:, :3], cfg), normals, F, ds, dh)
             qp.warm_start(qp.pack(X_lin, U_lin))
             sol = qp.solve()
             iters += 1
+            admm += sol.iterations
             if not sol.solved:
                 break
             step = float(np.max(np.abs(sol.X[:, :3] - X_lin[:, :3])))
@@ -280,6 +284,7 @@ class Planner:
             iters,
             converged,
             sol.status,
+            admm,
             soft_short,
         )
 
@@ -339,6 +344,7 @@ class Planner:
             iters,
             False,
             qp_status,
+            0,
             0.0,
             detail,
         )

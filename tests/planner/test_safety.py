@@ -1,0 +1,189 @@
+"""Safety: fish swimming at the vehicle never get a plan through their hard minimum, and the
+fallbacks (hold, back away) are exercised and safe."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fishaware.mission import MissionConfig, MissionTracker
+from fishaware.types import FishForecast
+from planner.config import PlannerConfig
+from planner.fish import fish_positions_now, standoff_m
+from planner.mpc import Planner, PlanStatus
+from planner.synthetic import closed_loop, constant_velocity_forecast, vehicle_state
+
+CFG = PlannerConfig(time_budget_s=0.0)
+TOTALS: dict[str, int] = {}
+
+
+def _attack(seed: int):
+    """1-5 fish starting 3-7 m away, swimming at the vehicle's future track at 0.3-0.9 m/s."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 6))
+    start = np.array([0.0, 0.0, 6.0])
+    ang = rng.uniform(-np.pi, np.pi, n)
+    r = rng.uniform(3.0, 7.0, n)
+    pos = start + np.stack([r * np.cos(ang), r * np.sin(ang), rng.uniform(-0.5, 0.5, n)], 1)
+    aim = start + np.array([0.3 * rng.uniform(0, 8), 0.0, 0.0])  # where the vehicle will be
+    speed = rng.uniform(0.3, 0.9, n)
+    vel = (aim - pos) / np.linalg.norm(aim - pos, axis=1, keepdims=True) * speed[:, None]
+    bl = rng.uniform(0.35, 0.5, n)
+    return start, pos, vel, bl
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_fish_swimming_at_vehicle_never_planned_through(seed):
+    start, pos, vel, bl = _attack(seed)
+    planner = Planner(CFG)
+    mission = MissionTracker(
+        MissionConfig(kind="waypoints", waypoints_m=((0, 0, 6), (15, 0, 6)), speed_m_s=0.3),
+        start,
+        0.0,
+    )
+
+    def fish_at(times, now):
+        return constant_velocity_forecast(pos, vel, bl, times, 0.0, 0.03, 0.03)
+
+    log = closed_loop(planner, mission, fish_at, start, 0.0, steps=60)
+    _, d_hard = standoff_m(fish_at(np.array([0.0]), 0.0), CFG, planner.r_vehicle_m)
+    counts: dict[str, int] = {}
+    for k, res in enumerate(log.results):
+        counts[res.status.value] = counts.get(res.status.value, 0) + 1
+        TOTALS[res.status.value] = TOTALS.get(res.status.value, 0) + 1
+        if res.ok:
+            # the plan itself never crosses any fish's hard minimum (exact distances)
+            assert res.min_hard_margin_m >= -CFG.verify_tolerance_m
+            assert res.command.reason == "mpc"
+            continue
+        assert res.command.reason in ("hold", "back_away")
+        assert res.detail
+        print(f"  tick {k}: {res.status.value} ({res.detail}) -> {res.command.reason}")
+        fish_now = fish_at(res.times_s, res.times_s[0] - CFG.dt_s)
+        f0 = fish_positions_now(fish_now, res.times_s[0] - CFG.dt_s)
+        p = log.position_m[k - 1] if k else start
+        dist = np.linalg.norm(f0 - p, axis=1)
+        if res.command.reason == "back_away":
+            i = int(np.argmin(np.where(dist < d_hard, dist / d_hard, np.inf)))
+            away = (p - f0[i]) / dist[i]
+            assert res.command.velocity_m_s @ away > 0.9 * CFG.back_away_speed_m_s
+        else:
+            assert np.all(dist >= d_hard - 1e-9)
+            np.testing.assert_array_equal(res.command.velocity_m_s, 0.0)
+    min_bl = np.min((log.fish_distance_m - planner.r_vehicle_m) / bl[None, :])
+    print(
+        f"seed {seed}: {len(bl)} fish, statuses {counts}, closest in run {min_bl:.2f} BL, "
+        f"running totals {TOTALS}"
+    )
+
+
+def test_fish_at_the_vehicle_backs_away_and_then_replans():
+    cfg = CFG
+    planner = Planner(cfg)
+    now = 0.0
+    times = planner.horizon_times(now)
+    p = np.array([2.0, 1.0, 6.0])
+    fish_p = p + np.array([0.25, 0.1, 0.0])  # well inside 1 BL + radius
+    fish = constant_velocity_forecast(
+        fish_p[None], np.array([[-0.3, 0.0, 0.0]]), [0.44], times, now
+    )
+    state = vehicle_state(p, np.zeros(3), 0.0, 0.0, now)
+    ref = MissionTrackerRef.at(p, times, now)
+    res = planner.solve(state, fish, ref, now)
+    away = (p - fish_p) / np.linalg.norm(p - fish_p)
+    print(
+        f"fish 0.27 m away: status {res.status.value}, command {res.command.reason} "
+        f"{np.round(res.command.velocity_m_s, 3)}, detail: {res.detail}"
+    )
+    assert res.status in (PlanStatus.INFEASIBLE, PlanStatus.NOT_CONVERGED, PlanStatus.UNSAFE_PLAN)
+    assert res.command.reason == "back_away"
+    np.testing.assert_allclose(res.command.velocity_m_s, cfg.back_away_speed_m_s * away, atol=1e-9)
+    assert res.command.yaw_rate_rad_s == 0.0
+
+
+class MissionTrackerRef:
+    @staticmethod
+    def at(p, times, now):
+        tracker = MissionTracker(MissionConfig(kind="hold"), p, now)
+        return tracker.reference(p, now, times)
+
+
+def _hold_case():
+    planner = Planner(CFG)
+    now = 5.0
+    times = planner.horizon_times(now)
+    p = np.array([0.0, 0.0, 6.0])
+    return planner, now, times, p, vehicle_state(p, np.zeros(3), 0.3, 0.0, now)
+
+
+def test_invalid_fish_data_holds():
+    planner, now, times, p, state = _hold_case()
+    good = constant_velocity_forecast([[3.0, 0.0, 6.0]], [[0.0, 0.0, 0.0]], [0.4], times, now)
+    bad_pos = good.position_m.copy()
+    bad_pos[0, 3, 1] = np.nan
+    bad = FishForecast(
+        now,
+        times,
+        good.track_id,
+        bad_pos,
+        good.cov_m2,
+        good.velocity_m_s,
+        good.body_length_m,
+        good.status,
+    )
+    ref = MissionTrackerRef.at(p, times, now)
+    res = planner.solve(state, bad, ref, now)
+    print(f"NaN fish: {res.status.value}, {res.command.reason}: {res.detail}")
+    assert res.status is PlanStatus.INVALID_INPUT
+    assert res.command.reason == "hold"
+    np.testing.assert_array_equal(res.command.velocity_m_s, 0.0)
+    assert "FishForecast.position_m" in res.detail
+
+    stale = constant_velocity_forecast(
+        [[3.0, 0.0, 6.0]], [[0.0, 0.0, 0.0]], [0.4], times - 0.5, now - 0.5
+    )
+    res = planner.solve(state, stale, ref, now)
+    print(f"stale forecast: {res.status.value}: {res.detail}")
+    assert res.status is PlanStatus.INVALID_INPUT and "times_s" in res.detail
+
+
+def test_invalid_state_and_reference_hold():
+    planner, now, times, p, state = _hold_case()
+    ref = MissionTrackerRef.at(p, times, now)
+    no_pos = vehicle_state(p, np.zeros(3), 0.0, 0.0, now)
+    object.__setattr__(no_pos, "position_valid", False)
+    res = planner.solve(no_pos, FishForecast.empty(now, times), ref, now)
+    assert res.status is PlanStatus.INVALID_INPUT and res.command.reason == "hold"
+    short_ref = MissionTrackerRef.at(p, times[:5], now)
+    res = planner.solve(state, FishForecast.empty(now, times), short_ref, now)
+    print(f"short reference: {res.status.value}: {res.detail}")
+    assert res.status is PlanStatus.INVALID_INPUT and "MissionReference" in res.detail
+
+
+def test_over_budget_discards_the_plan():
+    planner, now, times, p, state = _hold_case()
+    planner.cfg = PlannerConfig(time_budget_s=1e-6)
+    ref = MissionTrackerRef.at(p + np.array([1.0, 0, 0]), times, now)
+    res = planner.solve(state, FishForecast.empty(now, times), ref, now)
+    print(f"1 us budget: {res.status.value} after {res.solve_time_s * 1e3:.2f} ms: {res.detail}")
+    assert res.status is PlanStatus.OVER_BUDGET
+    assert res.command.reason == "hold"
+    np.testing.assert_array_equal(res.command.velocity_m_s, 0.0)
+
+
+def test_back_away_respects_depth_and_net():
+    from planner.fallback import safe_command
+
+    cfg = PlannerConfig(pen_radius_m=10.0, net_margin_m=0.5, min_depth_m=1.0)
+    r_eff = 10.0 - 0.5 - 0.37
+    p = np.array([r_eff + 0.01, 0.0, 1.0])  # at the net keep-out and the shallowest depth
+    times = np.array([0.25, 0.5])
+    fish = constant_velocity_forecast(
+        [p + np.array([-0.2, 0.15, 0.2])], [[0, 0, 0]], [0.4], times, 0.0
+    )
+    cmd, i = safe_command(p, fish, np.array([0.4 + 0.37]), 0.0, cfg, 0.37)
+    print(f"back away at net and surface limit: {np.round(cmd.velocity_m_s, 3)}")
+    assert cmd.reason == "back_away" and i == 0
+    assert cmd.velocity_m_s[0] <= 1e-12  # no outward radial motion through the net
+    assert cmd.velocity_m_s[2] >= 0.0  # no motion above the shallowest depth
+    assert cmd.velocity_m_s[1] < -0.1  # but it still backs away along the net
