@@ -8,7 +8,7 @@ keeps callbacks to "convert in, call the core, convert out". The cores are passe
 - ``perception`` (``Detector`` + ``StereoDepth`` + ``StereoSync``): both images in, the
   observation cloud out.
 - ``fish_tracker`` (``FishTracker`` + ``PoseHistory``): observations and odometry in, the
-  fish cloud and markers out.
+  fish cloud and markers out (the markers' standoff follows the planner's k_BL).
 - ``planner`` (``Planner`` + ``MissionTracker``): fish and odometry in, ``TwistStamped`` and
   ``Path`` out.
 - ``mavlink_bridge`` (a ``VehicleLink``): ``TwistStamped`` in, ``Odometry`` out.
@@ -30,7 +30,12 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_event_handler import ParameterEventHandler
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from visualization_msgs.msg import MarkerArray
@@ -233,7 +238,19 @@ class PerceptionNode(Node):
 
 
 class FishTrackerNode(Node):
-    """Tracks fish in world NED from observations and the vehicle poses at their stamps."""
+    """Tracks fish in world NED from observations and the vehicle poses at their stamps.
+
+    The markers' standoff sphere is drawn with the planner's k_BL, which has one source of
+    truth: the planner node's ``standoff_body_lengths`` parameter. The node starts from the
+    planner config's value, asks the planner for its current one (``get_parameters``, until it
+    answers), and follows each change the planner announces on ``/parameter_events``.
+
+    Args:
+        cfg: tracker and pose history settings.
+        rig: camera mount (``T_body_cam``).
+        standoff_body_lengths: the planner config's k_BL, used until the planner answers.
+        planner_node: the planner node whose ``standoff_body_lengths`` the markers follow.
+    """
 
     def __init__(
         self,
@@ -241,18 +258,53 @@ class FishTrackerNode(Node):
         rig: StereoRigConfig,
         standoff_body_lengths: float,
         name: str = "fish_tracker",
+        planner_node: str = "planner",
     ) -> None:
         super().__init__(name)
         self.params = ConfigParameters(self, EstimationConfig, cfg, section="estimation")
-        self.declare_parameter("markers.standoff_body_lengths", float(standoff_body_lengths))
         value = self.params.value
         self.tracker = FishTracker(value.tracker, rig.T_body_cam())
         self.history = PoseHistory(value.pose_history)
+        self.standoff_body_lengths = float(standoff_body_lengths)
+        self.planner_k_source = "planner config"
+        self._param_events = ParameterEventHandler(self)
+        self._k_handle = self._param_events.add_parameter_callback(
+            "standoff_body_lengths", planner_node, self._on_planner_k
+        )
+        self._k_client = self.create_client(GetParameters, f"{planner_node}/get_parameters")
+        self._k_future: Any = None
+        self._k_timer = self.create_timer(0.5, self._ask_planner_k)
         self._cloud = self.create_publisher(PointCloud2, common.FISH, common.STATE_QOS)
         self._markers = self.create_publisher(MarkerArray, common.FISH_MARKERS, common.STATE_QOS)
         self.create_subscription(PointCloud2, common.OBSERVATIONS, self._on_obs, common.STATE_QOS)
         self.create_subscription(Odometry, common.ODOMETRY, self._on_odom, common.STATE_QOS)
         self.health = _Health(self, name)
+
+    def _on_planner_k(self, param: ParameterMsg) -> None:
+        value = parameter_value_to_python(param.value)
+        if not isinstance(value, float):
+            return
+        self.standoff_body_lengths = value
+        self.planner_k_source = "planner parameter event"
+        self._k_timer.cancel()  # an announced change is newer than any answer still to come
+
+    def _ask_planner_k(self) -> None:
+        if self._k_future is not None or not self._k_client.service_is_ready():
+            return
+        req = GetParameters.Request()
+        req.names = ["standoff_body_lengths"]
+        self._k_future = self._k_client.call_async(req)
+        self._k_future.add_done_callback(self._got_planner_k)
+
+    def _got_planner_k(self, future: Any) -> None:
+        self._k_future = None
+        reply = None if future.exception() is not None else future.result()
+        values = [] if reply is None else reply.values
+        if values and values[0].type == ParameterType.PARAMETER_DOUBLE:
+            if not self._k_timer.is_canceled():
+                self.standoff_body_lengths = float(values[0].double_value)
+                self.planner_k_source = "planner get_parameters"
+            self._k_timer.cancel()
 
     def _on_odom(self, msg: Odometry) -> None:
         self.history.add_state(convert.vehicle_state_from_odometry(msg))
@@ -267,11 +319,12 @@ class FishTrackerNode(Node):
         self.health.extra = {
             "tracks": str(len(tracks)),
             "rejected": str(dict(self.tracker.rejected)),
+            "marker_k_BL": f"{self.standoff_body_lengths:g} ({self.planner_k_source})",
         }
 
     def publish(self, tracks: FishTracks) -> None:
         """Fish cloud and markers of ``tracks``."""
-        k = float(self.get_parameter("markers.standoff_body_lengths").value)
+        k = self.standoff_body_lengths
         self._cloud.publish(fill_message(PointCloud2(), convert.fish_cloud(tracks)))
         self._markers.publish(fill_message(MarkerArray(), convert.fish_markers(tracks, k)))
 

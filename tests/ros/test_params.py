@@ -127,12 +127,16 @@ class _Client:
         values = self.call(self.get_client, req).values
         return [parameter_value_to_python(v) for v in values]
 
-    def standoff_diameter_m(self):
-        """Diameter of the standoff sphere in the newest markers (None before any fish)."""
+    def marker_k_bl(self):
+        """k_BL the newest markers were drawn with: standoff diameter / (2 body lengths).
+
+        The fish sphere's diameter is 0.2 body lengths, the standoff sphere's 2 k_BL.
+        """
         for msg in reversed(self.markers):
-            spheres = [m for m in msg.markers if m.ns == "standoff"]
-            if spheres:
-                return spheres[0].scale.x
+            fish = [m.scale.x for m in msg.markers if m.ns == "fish"]
+            standoff = [m.scale.x for m in msg.markers if m.ns == "standoff"]
+            if fish and standoff:
+                return standoff[0] / (2.0 * fish[0] / 0.2)
         return None
 
     def close(self):
@@ -150,13 +154,21 @@ def test_k_bl_changes_through_the_parameter_service_and_bad_values_are_refused(g
             "no markers / planner diagnostics from the graph"
         )
         assert c.get("standoff_body_lengths", "hard_min_body_lengths", "dt_s") == [3.8, 1.0, 0.25]
-        # Valid: k_BL 3.8 -> 6.0 is accepted, read back, and the planner plans with it.
+        k_markers_before = c.marker_k_bl()
+        assert k_markers_before == pytest.approx(3.8, rel=1e-6)
+
+        # Valid: k_BL 3.8 -> 6.0 is accepted, read back, and the planner plans with it; the
+        # tracker (another node) draws the standoff with it.
         assert c.set(standoff_body_lengths=6.0) == [(True, "")]
         assert c.get("standoff_body_lengths") == [6.0]
         n = len(c.planner_diag)
         assert wait_for(c.node, lambda: len(c.planner_diag) > n + 1, 10)
         k_used = float(c.planner_diag[-1]["k_BL"])
-        print(f"k_BL set 6.0: the planner now plans with k_BL {k_used}")
+        assert wait_for(c.node, lambda: abs(c.marker_k_bl() - 6.0) < 1e-6, 5)
+        print(
+            f"k_BL set 6.0: the planner now plans with k_BL {k_used}; markers' standoff "
+            f"{k_markers_before:.3f} -> {c.marker_k_bl():.3f} body lengths"
+        )
         assert k_used == 6.0
 
         # Invalid values are refused with a reason and change nothing.
@@ -177,5 +189,19 @@ def test_k_bl_changes_through_the_parameter_service_and_bad_values_are_refused(g
         n = len(c.planner_diag)
         assert wait_for(c.node, lambda: len(c.planner_diag) > n + 1, 10)
         assert float(c.planner_diag[-1]["k_BL"]) == 6.0
+        assert c.marker_k_bl() == pytest.approx(6.0, rel=1e-6)
+
+        # A tracker that starts after the change (here in this process) asks the planner.
+        from bridge.ros.nodes import FishTrackerNode
+        from estimation.config import EstimationConfig
+        from fishaware.rig import StereoRigConfig
+
+        late = FishTrackerNode(EstimationConfig(), StereoRigConfig(), 3.8, name="late_tracker")
+        try:
+            assert wait_for(late, lambda: late.standoff_body_lengths == 6.0, 10)
+            print(f"late tracker: k_BL {late.standoff_body_lengths} from {late.planner_k_source}")
+            assert late.planner_k_source == "planner get_parameters"
+        finally:
+            late.destroy_node()
     finally:
         c.close()
