@@ -144,7 +144,7 @@ def _motion_test(link: ArduSubLink, speed_m_s: float, duration_s: float) -> bool
         axes = ("surge", "heave") if path == CommandPath.GUIDED else ("heave",)
         for axis in axes:
             results.append(step_response(link, axis, speed_m_s, duration_s))
-            time.sleep(1.0)
+            time.sleep(0.5)
     except LinkError as exc:
         print(f"motion test: FAIL: {exc}")
         return False

@@ -55,7 +55,11 @@ def open_endpoint(
     if url.startswith("tcpin:"):
         conn = _TcpServer(url[len("tcpin:") :], source_system=sysid, source_component=compid)
     else:
-        conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
+        # udp_timeout: a GCS silent for 1 s is dropped from the reply list (a GCS that reopened
+        # its socket on a new port would otherwise shadow the live one).
+        conn = mavutil.mavlink_connection(
+            url, source_system=sysid, source_component=compid, udp_timeout=1.0
+        )
     if signing_key is not None:
         conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None)
     return conn

@@ -1,0 +1,314 @@
+"""Bridge <-> simulated ArduSub over real loopback sockets (ephemeral ports)."""
+
+import argparse
+import io
+import math
+import time
+from contextlib import redirect_stdout
+
+import numpy as np
+import pytest
+
+from bridge.mavlink.ardusub import ArduSubLink
+from bridge.mavlink.config import MavlinkConfig
+from bridge.mavlink.link import CommandPath, LinkError
+from bridge.mavlink.motion import step_response
+from bridge.mavlink.preflight import run as preflight
+from fishaware.frames import Frame
+from fishaware.types import VelocityCommand
+from sim_tests.autopilot import SimAutopilotConfig, start_sim_autopilot
+from sim_tests.vehicle import SimVehicle, VehicleDynamicsConfig
+
+
+@pytest.fixture
+def pair():
+    made = []
+
+    def make(position=True, cfg=None, yaw_rad=0.0, url="udpin:127.0.0.1:0", link_cfg=None, **kw):
+        veh = SimVehicle(VehicleDynamicsConfig(), np.array([0.0, 0.0, 5.0]), yaw_rad)
+        srv = start_sim_autopilot(position, url, cfg, vehicle=veh)
+        link = ArduSubLink(srv.client_url, link_cfg, **kw)
+        made.append((srv, link))
+        link.connect(3.0)
+        time.sleep(0.3)  # first 10 Hz telemetry after the interval request
+        return srv, link
+
+    yield make
+    for srv, link in made:
+        link.close()
+        srv.stop()
+
+
+def wait_for(pred, timeout_s, period_s=0.02):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if pred():
+            return time.monotonic() - t0
+        time.sleep(period_s)
+    return None
+
+
+def drive(link, cmd, duration_s, rate_hz=10.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < duration_s:
+        assert link.send_velocity(cmd)
+        time.sleep(1.0 / rate_hz)
+
+
+def vel(frame, v, r=0.0):
+    return VelocityCommand(0.0, frame, np.array(v, dtype=float), r)
+
+
+def test_arm_every_mode_and_state(pair):
+    srv, link = pair(position=True)
+    st = link.latest_state(0.5)
+    assert st is not None and st.mode == "MANUAL" and not st.armed and st.position_valid
+    assert st.depth_m == pytest.approx(5.0, abs=1e-3)
+    ages = st.age_s(link.now())
+    print("state part ages at 10 Hz telemetry:", {k: round(v, 3) for k, v in ages.items()})
+    assert ages["attitude"] < 0.3 and ages["depth"] < 0.3 and ages["heartbeat"] < 1.5
+    for mode in ("STABILIZE", "ALT_HOLD", "GUIDED", "POSHOLD", "SURFACE", "MANUAL"):
+        link.set_mode(mode)
+        assert srv.snapshot()["mode"] == mode and link.telemetry.mode == mode
+    link.arm()
+    assert srv.snapshot()["armed"] and link.latest_state(0.5).armed
+    link.disarm()
+    assert not srv.snapshot()["armed"]
+    with pytest.raises(ValueError, match="mode: expected one of"):
+        link.set_mode("LOITER")
+
+
+def test_guided_refused_without_position_falls_back_to_sticks(pair):
+    srv, link = pair(position=False)
+    with pytest.raises(LinkError, match=r"mode GUIDED to be ACCEPTED, found FAILED.*position"):
+        link.set_mode("GUIDED")
+    with pytest.raises(LinkError, match="POSHOLD"):
+        link.set_mode("POSHOLD")
+    assert link.latest_state(0.5).position_valid is False
+    assert link.engage() == CommandPath.MANUAL_CONTROL
+    assert srv.snapshot()["mode"] == "ALT_HOLD" and srv.snapshot()["armed"]
+    p0 = srv.snapshot()["position_m"]
+    drive(link, vel(Frame.BODY_FRD, [0.4, 0.0, 0.0]), 2.0)
+    d = srv.snapshot()["position_m"] - p0
+    print(f"ALT_HOLD sticks, 0.4 m/s forward for 2 s: moved {d.round(3)} m")
+    assert d[0] > 0.3 and abs(d[1]) < 0.02 and abs(d[2]) < 0.05  # depth held
+    drive(link, vel(Frame.BODY_FRD, [0.0, 0.0, -0.3]), 1.5)  # climb
+    assert srv.snapshot()["position_m"][2] < 5.0 - 0.15
+    assert link.stop()
+    assert wait_for(lambda: srv.autopilot.current_sticks() == (0, 0, 500, 0), 0.5) is not None
+
+
+def test_guided_velocity_world_and_body_frames(pair):
+    srv, link = pair(position=True, yaw_rad=math.pi / 2)  # facing east
+    assert link.engage() == CommandPath.GUIDED
+    p0 = srv.snapshot()["position_m"]
+    drive(link, vel(Frame.WORLD_NED, [0.3, 0.0, 0.0]), 1.5)
+    s1 = srv.snapshot()
+    drive(link, vel(Frame.BODY_FRD, [0.3, 0.0, 0.0]), 1.5)
+    s2 = srv.snapshot()
+    link.stop()
+    v1, v2 = s1["world_velocity_m_s"], s2["world_velocity_m_s"]
+    print(
+        f"world north 1.5 s: moved {(s1['position_m'] - p0).round(3)}, velocity {v1.round(3)}; "
+        f"then body forward (facing east): velocity {v2.round(3)}"
+    )
+    assert s1["position_m"][0] - p0[0] > 0.15 and abs(s1["position_m"][1] - p0[1]) < 0.02
+    assert v1[0] > 0.15 and abs(v1[1]) < 0.01
+    assert v2[1] > 0.15 and abs(v2[0]) < 0.05
+
+
+def test_step_response_lag_and_speed(pair):
+    _, link = pair(position=True)
+    link.engage()
+    r = step_response(link, "surge", 0.3, 3.0)
+    print(
+        f"GUIDED surge 0.3 m/s: achieved {r.achieved:.3f} ({100 * r.ratio:.0f} %) over the "
+        f"last second, onset lag {r.onset_lag_s:.2f} s, 50 % lag {r.lag_50_s:.2f} s"
+    )
+    assert r.direction_ok and 0.55 < r.ratio < 0.95 and r.onset_lag_s < 0.5 and r.lag_50_s < 1.5
+    h = step_response(link, "heave", 0.2, 2.0)
+    print(
+        f"GUIDED heave 0.2 m/s: achieved {h.achieved:.3f} ({100 * h.ratio:.0f} %), "
+        f"onset {h.onset_lag_s:.2f} s, 50 % {h.lag_50_s:.2f} s"
+    )
+    assert h.direction_ok and 0.8 < h.ratio < 1.05
+
+
+def test_velocity_timeout_and_yaw_rate_that_persists(pair):
+    srv, link = pair(position=True)
+    link.engage()
+    t_send = time.monotonic()
+    assert link.send_velocity(vel(Frame.WORLD_NED, [0.3, 0.0, 0.0], 0.3))
+    assert wait_for(lambda: srv.autopilot._last_cmd[0].any(), 0.5, 0.005) is not None
+    assert wait_for(lambda: not srv.autopilot._last_cmd[0].any(), 4.0, 0.01) is not None
+    stopped = time.monotonic() - t_send
+    print(f"velocity target timed out {stopped:.2f} s after the last setpoint (ArduSub: 3 s)")
+    assert stopped is not None and 2.9 < stopped < 3.3
+    time.sleep(0.8)
+    s = srv.snapshot()
+    print(
+        f"after {time.monotonic() - t_send:.1f} s: "
+        f"speed {np.linalg.norm(s['world_velocity_m_s']):.3f} m/s, "
+        f"yaw rate {s['yaw_rate_rad_s']:.3f} rad/s"
+    )
+    assert s["yaw_rate_rad_s"] == pytest.approx(0.3, abs=0.02)
+    assert link.stop()
+    assert wait_for(lambda: abs(srv.snapshot()["yaw_rate_rad_s"]) < 0.02, 1.5) is not None
+
+
+def test_gcs_failsafe_when_bridge_goes_silent_and_pilot_keepalive(pair):
+    srv, link = pair(position=True)
+    link.set_param("FS_GCS_TIMEOUT", 2.0)
+    link.set_param("FS_GCS_ENABLE", 3)  # ALT_HOLD
+    link.set_param("FS_PILOT_TIMEOUT", 0.5)
+    link.engage()
+    time.sleep(1.2)  # > FS_PILOT_TIMEOUT: the neutral MANUAL_CONTROL keep-alive holds it armed
+    assert srv.snapshot()["armed"] and srv.snapshot()["mode"] == "GUIDED"
+    link.set_param("FS_PILOT_TIMEOUT", 3.0)  # so the GCS failsafe acts first
+    link.close()
+    assert wait_for(lambda: srv.snapshot()["mode"] == "ALT_HOLD", 3.0, 0.01) is not None
+    t_fs = next(t for t, text in srv.snapshot()["events"] if "heartbeat lost" in text)
+    t = t_fs - srv.autopilot.gcs_last_seen_s
+    print(f"GCS failsafe (FS_GCS_TIMEOUT=2 s, FS_GCS_ENABLE=3) {t:.3f} s after the last heartbeat")
+    assert 2.0 <= t < 2.1 and srv.snapshot()["armed"]
+    link2 = ArduSubLink(srv.client_url)
+    link2.connect(3.0)
+    time.sleep(1.0)
+    assert srv.snapshot()["mode"] == "ALT_HOLD"  # does not return to GUIDED by itself
+    link2.close()
+    t = wait_for(lambda: not srv.snapshot()["armed"], 3.0, 0.01)
+    print(f"pilot-input failsafe (FS_PILOT_TIMEOUT=3 s) disarmed {t:.2f} s after link2 closed")
+    assert t is not None and t < 3.3
+
+
+def test_link_loss_detected_within_1s_and_reconnects(pair):
+    events = []
+    srv, link = pair(position=True, on_link=events.append)
+    srv.pause()
+    t = wait_for(lambda: not link.status().up, 2.0, 0.01)
+    print(f"link loss detected {t:.2f} s after the autopilot went silent")
+    assert t is not None and t < 1.0
+    assert not link.send_velocity(vel(Frame.WORLD_NED, [0.1, 0, 0]))
+    assert link.latest_state(0.5) is None
+    with pytest.raises(LinkError, match="not heard recently"):
+        link.arm()
+    srv.resume()
+    t = wait_for(lambda: link.status().reconnects == 1 and link.latest_state(0.3) is not None, 8.0)
+    st = link.status()
+    print(f"link back {t:.2f} s after resume; {st}")
+    assert t is not None and st.losses == 1 and st.reconnects == 1 and events == [False, True]
+    link.arm()
+
+
+def test_tcp_server_restart_reopens(pair):
+    srv, link = pair(position=True, url="tcpin:127.0.0.1:0")
+    port_url = srv.url
+    srv.stop()
+    assert wait_for(lambda: not link.status().up, 2.0) is not None
+    srv2 = start_sim_autopilot(True, port_url)
+    try:
+        t = wait_for(lambda: link.status().up and link.latest_state(0.5) is not None, 8.0)
+        print(
+            f"TCP: reconnected {t:.2f} s after the server came back; "
+            f"reopens {link.status().reopens}"
+        )
+        assert t is not None and link.status().reopens >= 1
+        link.arm()
+        assert srv2.snapshot()["armed"]
+    finally:
+        link.close()
+        srv2.stop()
+
+
+def test_tlog_replay_matches_live(pair, tmp_path):
+    live = []
+    tlog = tmp_path / "run" / "mavlink.tlog"
+    _, link = pair(position=True, tlog_path=tlog, on_state=live.append)
+    link.engage()
+    drive(link, vel(Frame.WORLD_NED, [0.3, 0.2, 0.0], 0.2), 1.0)
+    link.stop()
+    link.disarm()
+    link.close()
+    replayed = []
+    rep = ArduSubLink(str(tlog), on_state=replayed.append)
+    rep.connect(2.0)
+    assert rep.replay_done.wait(5.0)
+    key = [(s.mode, s.armed, tuple(s.position_m.round(4))) for s in live]
+    rkey = [(s.mode, s.armed, tuple(s.position_m.round(4))) for s in replayed]
+    print(f"live states {len(key)}, replayed {len(rkey)}, tlog records {tlog.stat().st_size} B")
+    assert len(key) > 20 and rkey == key
+    assert not rep.send_velocity(vel(Frame.WORLD_NED, [0.1, 0, 0]))
+    with pytest.raises(LinkError, match="read-only"):
+        rep.arm()
+    assert rep.status().rejected_sysid > 0  # our own recorded 255 traffic is not the vehicle
+    rep.close()
+
+
+def test_signing(pair, tmp_path):
+    key_file = tmp_path / "key"
+    key_file.write_text("net pen secret\n")
+    from bridge.mavlink.signing import load_signing_key
+
+    key = load_signing_key(key_file)
+    srv = start_sim_autopilot(True, signing_key=key)
+    try:
+        good = ArduSubLink(srv.client_url, MavlinkConfig(signing_key_file=str(key_file)))
+        good.connect(3.0)
+        good.arm()
+        assert srv.snapshot()["armed"]
+        good.disarm()
+        good.close()
+        bad = ArduSubLink(srv.client_url, MavlinkConfig(ack_timeout_s=0.4))
+        bad.connect(3.0)  # it hears the (signed) vehicle, but the vehicle ignores it
+        with pytest.raises(LinkError, match="expected COMMAND_ACK"):
+            bad.arm()
+        bad.close()
+        print("unsigned packets dropped by the vehicle:", srv.snapshot()["counters"]["bad_data"])
+        assert not srv.snapshot()["armed"] and srv.snapshot()["counters"]["bad_data"] > 0
+    finally:
+        srv.stop()
+
+
+def _preflight(url, motion, tmp_path, timeout_s=3.0):
+    ns = argparse.Namespace(
+        url=url,
+        motion_test=motion,
+        timeout_s=timeout_s,
+        rate_window_s=0.6,
+        speed_m_s=0.2,
+        duration_s=2.0,
+        config=None,
+        signing_key=None,
+        tlog=tmp_path / "pf.tlog",
+    )
+    out = io.StringIO()
+    with redirect_stdout(out):
+        rc = preflight(ns)
+    print(out.getvalue())
+    return rc, out.getvalue()
+
+
+@pytest.mark.parametrize("position", [True, False])
+def test_preflight_passes_in_both_paths(tmp_path, position):
+    srv = start_sim_autopilot(position, config=SimAutopilotConfig(release="4.5"))
+    try:
+        rc, out = _preflight(srv.client_url, True, tmp_path)
+        assert rc == 0 and "READY" in out and "SYSID_MYGCS = 255" in out
+        assert ("GUIDED" if position else "ALT_HOLD + MANUAL_CONTROL") in out
+        assert "direction ok" in out and "vehicle left disarmed" in out
+        assert not srv.snapshot()["armed"] and srv.snapshot()["mode"] == "MANUAL"
+    finally:
+        srv.stop()
+
+
+def test_preflight_fails_clearly_when_nothing_answers(tmp_path):
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    url = f"udpout:127.0.0.1:{s.getsockname()[1]}"
+    try:
+        rc, out = _preflight(url, False, tmp_path, timeout_s=0.5)
+    finally:
+        s.close()
+    assert rc == 1 and f"{url}: expected a HEARTBEAT from system 1 within 0.5 s" in out
