@@ -1,0 +1,48 @@
+"""The world can be driven by an external controller exactly as by its own step."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from sim_tests.metrics import MetricsRecorder
+from sim_tests.runner import run_scenario
+from sim_tests.scenario import load_scenario
+from sim_tests.world import World
+
+
+def test_external_driver_matches_world_step():
+    cfg = load_scenario("transit")
+    cfg = dataclasses.replace(cfg, school=dataclasses.replace(cfg.school, n_fish=80))
+    a, b = World(cfg, 5), World(cfg, 5)
+    rec = MetricsRecorder(cfg)
+    cmd = np.array([0.5, 0.1, 0.0])
+    for _ in range(100):
+        a.step(0.1, cmd, 0.05)
+        b.vehicle.step(0.1, cmd, 0.05)  # an autopilot moving the vehicle itself
+        b.step_environment(0.1)
+        rec.record(
+            b.t_s, 0.1, b.vehicle_shape(), b.vehicle.yaw_rad, b.school, b.static_objects, 0.0
+        )
+    print(
+        f"\nafter 10 s: vehicle {b.vehicle.position_m}, t {b.t_s:.1f} s, "
+        f"min clearance {min(rec.min_clearance_bl):.2f} BL"
+    )
+    np.testing.assert_array_equal(a.vehicle.position_m, b.vehicle.position_m)
+    np.testing.assert_array_equal(a.school.centre_m, b.school.centre_m)
+    assert b.t_s == a.t_s
+    # The vehicle moved ~0.85 * 0.5 m/s * 10 s through the water plus the current.
+    assert 3.0 < np.linalg.norm(b.vehicle.position_m[:2] - cfg.vehicle.start_position_m[:2]) < 6
+    assert len(rec.t_s) == 100
+
+
+def test_school_swims_at_the_station_keeping_vehicle():
+    m = run_scenario(load_scenario("school_at_vehicle"), duration_s=25.0).metrics
+    print(
+        f"\nschool_at_vehicle 25 s: below standoff {m['time_below_standoff_fraction']:.2f} of "
+        f"the time, {m['fish_within_standoff_mean']:.1f} fish inside on average, min "
+        f"clearance {m['min_clearance_body_lengths']:.2f} BL"
+    )
+    assert m["time_below_standoff_fraction"] > 0.3
+    assert m["fish_within_standoff_mean"] > 1.0
