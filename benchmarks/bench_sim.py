@@ -11,6 +11,8 @@ import os
 import platform
 import time
 
+import numpy as np
+
 from sim_tests.runner import run_scenario
 from sim_tests.scenario import load_scenario
 from sim_tests.world import World
@@ -35,7 +37,7 @@ def main() -> None:
         wall = time.perf_counter() - t0
         world = World(cfg, 1)
         for _ in range(20):
-            world.step(0.1, [0.3, 0.0, 0.0], 0.0)
+            world.step(0.1, np.array([0.3, 0.0, 0.0]), 0.0)
         t1 = time.perf_counter()
         frames = 50
         for _ in range(frames):
