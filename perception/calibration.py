@@ -95,6 +95,16 @@ def _slice_patch(image: np.ndarray, x0: int, y0: int, w: int, h: int) -> np.ndar
     return out
 
 
+def _interp_matrix(x: FloatArray, nodes: FloatArray) -> FloatArray:
+    """(len(x), len(nodes)) linear-interpolation weights of ``x`` between sorted ``nodes``."""
+    i = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, len(nodes) - 2)
+    t = (x - nodes[i]) / (nodes[i + 1] - nodes[i])
+    A = np.zeros((len(x), len(nodes)))
+    A[np.arange(len(x)), i] = 1.0 - t
+    A[np.arange(len(x)), i + 1] = t
+    return A
+
+
 @dataclass(frozen=True, slots=True)
 class StereoCalibration:
     """A calibrated stereo pair with its rectification.
@@ -170,7 +180,7 @@ class StereoCalibration:
             ]
             raise CalibrationError(s, ",".join(missing), "all of R1 R2 P1 P2 Q or none", "some")
         else:
-            R1, R2, P1, P2, Q = given
+            R1, R2, P1, P2, Q = given  # type: ignore[assignment]
         set_(self, "R1", _rotation(s, "R1", R1))
         set_(self, "R2", _rotation(s, "R2", R2))
         set_(self, "P1", _matrix(s, "P1", P1, (3, 4)))
@@ -350,15 +360,25 @@ class StereoCalibration:
         """
         if self._ideal and float(x0_px).is_integer() and float(y0_px).is_integer():
             return _slice_patch(image, int(x0_px), int(y0_px), int(w_px), int(h_px))
-        xs = np.arange(w_px, dtype=np.float32) + np.float32(x0_px)
-        ys = np.arange(h_px, dtype=np.float32) + np.float32(y0_px)
-        gx, gy = np.meshgrid(xs, ys)
         if self._ideal:
-            mx, my = gx, gy
+            xs = np.arange(w_px, dtype=np.float32) + np.float32(x0_px)
+            ys = np.arange(h_px, dtype=np.float32) + np.float32(y0_px)
+            mx, my = np.meshgrid(xs, ys)
         else:
-            raw = self.unrectify_points(np.column_stack([gx.ravel(), gy.ravel()]), camera)
-            mx = raw[:, 0].reshape(h_px, w_px).astype(np.float32)
-            my = raw[:, 1].reshape(h_px, w_px).astype(np.float32)
+            # The distortion map is smooth: evaluate it on a grid every ~8 px and interpolate
+            # bilinearly (separable matrices), which is exact at the nodes and ~0.01 px between.
+            nx, ny = (
+                max(2, int(np.ceil((w_px - 1) / 8)) + 1),
+                max(2, int(np.ceil((h_px - 1) / 8)) + 1),
+            )
+            gx = np.linspace(0.0, w_px - 1.0, nx)
+            gy = np.linspace(0.0, h_px - 1.0, ny)
+            nodes = np.stack(np.meshgrid(gx + x0_px, gy + y0_px), axis=-1).reshape(-1, 2)
+            raw = self.unrectify_points(nodes, camera).reshape(ny, nx, 2)
+            Ax = _interp_matrix(np.arange(w_px, dtype=np.float64), gx)
+            Ay = _interp_matrix(np.arange(h_px, dtype=np.float64), gy)
+            mx = (Ay @ raw[..., 0] @ Ax.T).astype(np.float32)
+            my = (Ay @ raw[..., 1] @ Ax.T).astype(np.float32)
         return cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
     def rectified_to_left_optical(self) -> FloatArray:

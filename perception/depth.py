@@ -3,9 +3,10 @@
 Both follow the paper's pipelines (Føre et al. 2025, sections 2.3.4-2.3.5) with a different
 association (``perception.stereo``) and sub-pixel disparity:
 
-- **SegmentDepth**: the fin point is the centroid of its mask (segmentation head or the
-  weight-free in-box segmentation); the disparity starts from the two mask centroids and is
-  refined by NCC of the rectified left box along the right row (parabola peak).
+- **SegmentDepth**: the fin point is the centroid of its left mask (segmentation head or the
+  weight-free in-box segmentation); the disparity comes from NCC of the rectified left box
+  along the right row (parabola peak), or, where that correlation is weak, from the
+  difference of the left and right mask centroids.
 - **BBoxDepth**: box centres, disparity from the centres' x difference.
 
 ``observations_from_detections`` is the image-free path for the closed loop: the simulator's
@@ -93,7 +94,7 @@ def _finish(
         bl_sigma[ok],
         None if left.gt_fish_id is None else left.gt_fish_id[li][ok],
     )
-    return obs, ok
+    return obs, np.asarray(ok, dtype=bool)
 
 
 def _keep(m: StereoMatches, ok: NDArray[np.bool_]) -> StereoMatches:
@@ -163,29 +164,29 @@ class StereoDepth:
         lsel = left.select(li)
         lmasks = lsel.masks if lsel.masks is not None else segment_detections(left_image, lsel)
         cl = calib.rectify_points(mask_centroids(lsel, lmasks), Frame.CAM_LEFT_OPTICAL)
-        d = np.empty(len(m))
-        sd = np.full(len(m), cfg.sigma_disparity_centroid_px)
-        have_right = m.right_index >= 0
-        if right is not None and np.any(have_right):
-            rsel = right.select(m.right_index[have_right])
-            rmasks = rsel.masks if rsel.masks is not None else segment_detections(right_image, rsel)
-            crr = calib.rectify_points(mask_centroids(rsel, rmasks), Frame.CAM_RIGHT_OPTICAL)
-            d[have_right] = cl[have_right, 0] - crr[:, 0]
         lbox = calib.rectify_boxes(lsel.xyxy_px, Frame.CAM_LEFT_OPTICAL)
-        lcb = 0.5 * (lbox[:, 0] + lbox[:, 2])
-        d[~have_right] = lcb[~have_right] - cr_box[~have_right, 0]
+        # Start from the box-centre disparity; NCC refinement of the left box along the row
+        # replaces it. Where refinement fails (flat patch, weak peak), fall back to the
+        # disparity of the two mask centroids, segmenting the right box only then.
+        d = 0.5 * (lbox[:, 0] + lbox[:, 2]) - cr_box[:, 0]
+        sd = np.hypot(cfg.sigma_disparity_centroid_px, cfg.sigma_disparity_box_frac * wr)
+        refined = np.zeros(len(m), dtype=bool)
         if cfg.refine:
             for k in range(len(m)):
+                radius = cfg.stereo.refine_radius_px + 0.1 * float(lbox[k, 2] - lbox[k, 0])
                 dk, score = refine_disparity(
-                    calib,
-                    left_image,
-                    right_image,
-                    lbox[k],
-                    float(d[k]),
-                    cfg.stereo.refine_radius_px,
+                    calib, left_image, right_image, lbox[k], float(d[k]), radius
                 )
                 if np.isfinite(score) and score >= cfg.stereo.min_refine_ncc:
                     d[k] = dk
                     sd[k] = cfg.sigma_disparity_refined_px
+                    refined[k] = True
+        fallback = ~refined & (m.right_index >= 0)
+        if right is not None and np.any(fallback):
+            rsel = right.select(m.right_index[fallback])
+            rmasks = rsel.masks if rsel.masks is not None else segment_detections(right_image, rsel)
+            crr = calib.rectify_points(mask_centroids(rsel, rmasks), Frame.CAM_RIGHT_OPTICAL)
+            d[fallback] = cl[fallback, 0] - crr[:, 0]
+            sd[fallback] = cfg.sigma_disparity_centroid_px
         obs, ok = _finish(calib, cfg, left, li, cl[:, 0], cl[:, 1], d, sd)
         return obs, _keep(m, ok)

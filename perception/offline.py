@@ -54,7 +54,7 @@ def frames_side_by_side(path: str | Path, fps: float) -> Iterator[StereoFrame]:
                 break
             if img.shape[1] % 2:
                 raise SourceError(f"{p}: expected an even frame width, found {img.shape[1]}")
-            yield StereoFrame.from_side_by_side(img, i / rate, i)
+            yield StereoFrame.from_side_by_side(np.asarray(img, np.uint8), i / rate, i)
             i += 1
     finally:
         cap.release()
@@ -71,7 +71,7 @@ def frames_two_videos(left: str | Path, right: str | Path, fps: float) -> Iterat
             okr, ir = cr.read()
             if not (okl and okr):
                 break
-            yield StereoFrame(i / rate, il, ir, i)
+            yield StereoFrame(i / rate, np.asarray(il, np.uint8), np.asarray(ir, np.uint8), i)
             i += 1
     finally:
         cl.release()
@@ -103,7 +103,9 @@ def frames_image_folder(folder: str | Path, fps: float) -> Iterator[StereoFrame]
         il, ir = cv2.imread(str(a), cv2.IMREAD_COLOR), cv2.imread(str(b), cv2.IMREAD_COLOR)
         if il is None or ir is None:
             raise SourceError(f"{a if il is None else b}: expected an image, found unreadable data")
-        yield StereoFrame(stamps.get(i, i / fps), il, ir, i)
+        yield StereoFrame(
+            stamps.get(i, i / fps), np.asarray(il, np.uint8), np.asarray(ir, np.uint8), i
+        )
 
 
 def count_frames(kind: str, path: Path) -> int | None:
@@ -209,7 +211,9 @@ class RecordingWriter:
 
 def annotate(image: NDArray[np.uint8], res: PerceptionResult) -> NDArray[np.uint8]:
     """The left image with each matched fin's box, track id and 3D position (m)."""
-    out = image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    out = np.asarray(
+        image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR), np.uint8
+    )
     scale = max(out.shape[1] / 1920.0, 0.35)
     for b in res.left.xyxy_px:
         cv2.rectangle(

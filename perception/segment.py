@@ -20,7 +20,10 @@ from fishaware.types import Detections
 
 
 def segment_in_box(
-    image: NDArray[np.uint8], box_int_px: NDArray[np.int64], ring_px: int = 4
+    image: NDArray[np.uint8],
+    box_int_px: NDArray[np.int64],
+    ring_px: int = 4,
+    max_side_px: int = 64,
 ) -> NDArray[np.bool_]:
     """Boolean mask (h, w) of the object inside one integer box ``x1, y1, x2, y2`` (raw px).
 
@@ -28,6 +31,9 @@ def segment_in_box(
         image: (H, W, 3) or (H, W) uint8 image.
         box_int_px: (4,) integer box; the mask covers ``[y1:y2, x1:x2]`` clipped to the image.
         ring_px: width of the ring outside the box that samples the background, px.
+        max_side_px: boxes larger than this are segmented at reduced resolution (area
+            averaging, which also suppresses noise) and the mask is scaled back up; near fins
+            cover thousands of pixels and their centroid does not need all of them.
     """
     H, W = image.shape[:2]
     x1, y1, x2, y2 = (int(v) for v in box_int_px)
@@ -46,11 +52,17 @@ def segment_in_box(
     ring = np.concatenate([s.reshape(-1, ch) for s in strips])
     if len(ring) == 0:  # box fills the whole image: fall back to its border
         ring = np.concatenate([outer[0].reshape(-1, ch), outer[-1].reshape(-1, ch)])
-    step = max(1, len(ring) // 512)
+    step = max(1, len(ring) // 128)
     inner = np.ascontiguousarray(outer[iy0:iy1, ix0:ix1])
-    bgc = np.median(ring[::step], axis=0)
+    full_hw = inner.shape[:2]
+    f = max_side_px / max(full_hw)
+    if f < 1.0:
+        small = (max(2, round(full_hw[1] * f)), max(2, round(full_hw[0] * f)))
+        inner = np.asarray(cv2.resize(inner, small, interpolation=cv2.INTER_AREA), np.uint8)
+    sample = ring[::step]
+    bgc = np.partition(sample, len(sample) // 2, axis=0)[len(sample) // 2]  # median
     scalar = (*(float(v) for v in np.round(np.atleast_1d(bgc))), 0.0, 0.0, 0.0)[:4]
-    diff = cv2.absdiff(inner, scalar)
+    diff = cv2.absdiff(inner, scalar)  # type: ignore[call-overload]  # a cv2 Scalar
     dist = diff if ch == 1 else cv2.transform(diff, np.full((1, ch), 1.0 / ch))
     if int(dist.max()) <= 0:
         return mask
@@ -60,11 +72,14 @@ def segment_in_box(
     if n <= 1:
         return mask
     # Keep the largest component, preferring those near the box centre (the detected object).
-    centre = np.array([(cx2 - cx1) / 2.0, (cy2 - cy1) / 2.0])
+    centre = np.array([inner.shape[1] / 2.0, inner.shape[0] / 2.0])
     area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
     off = np.linalg.norm((cents[1:] - centre) / np.maximum(centre, 1.0), axis=1)
     best = 1 + int(np.argmax(area / (1.0 + off**2)))
-    mask[cy1 - y1 : cy2 - y1, cx1 - x1 : cx2 - x1] = labels == best
+    sel = (labels == best).astype(np.uint8)
+    if sel.shape != full_hw:
+        sel = cv2.resize(sel, (full_hw[1], full_hw[0]), interpolation=cv2.INTER_NEAREST)
+    mask[cy1 - y1 : cy2 - y1, cx1 - x1 : cx2 - x1] = sel.astype(bool)
     return mask
 
 

@@ -131,3 +131,20 @@ def test_project_yaml_round_trip_and_broken_files(tmp_path: Path):
         CalibrationError, match=r"calib.yaml: image_height_px: expected the image size"
     ):
         load_calibration([p])
+
+
+def test_rectified_patch_matches_full_frame_remap():
+    import cv2
+
+    c = distorted_calibration()
+    rng = np.random.default_rng(9)
+    img = cv2.GaussianBlur(rng.uniform(0, 255, (1200, 1920)).astype(np.float32), (0, 0), 3)
+    img = cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    mx, my = cv2.initUndistortRectifyMap(c.K1, c.D1, c.R1, c.P1, (1920, 1200), cv2.CV_32FC1)
+    full = cv2.remap(img, mx, my, cv2.INTER_LINEAR).astype(float)
+    worst = 0.0
+    for x0, y0, w, h in ((100, 80, 61, 45), (1500, 900, 120, 90), (900, 500, 33, 70)):
+        patch = c.rectified_patch(img, Frame.CAM_LEFT_OPTICAL, x0, y0, w, h).astype(float)
+        worst = max(worst, float(np.abs(patch - full[y0 : y0 + h, x0 : x0 + w]).max()))
+    print("max grey-level difference patch vs full-frame remap", worst)
+    assert worst <= 2.0

@@ -1,0 +1,189 @@
+"""Perception timings per stereo frame with 30 fins, and the whole pipeline's rate.
+
+Rows (median of repeats, 2 onnxruntime threads; the machine may be shared, so read ratios):
+- everything except detector inference for 30 fins: ByteTrack, association, in-box
+  segmentation, NCC refinement, triangulation (SegmentDepth and BBoxDepth), and the image-free
+  closed-loop path (``observations_from_detections``);
+- point/region rectification against remapping two full frames (distorted calibration);
+- a YOLOv8n-sized random-weight detector (``yolo_like.py``: ~3.3 M parameters, ~9 GFLOPs at
+  640) at 320 and 640 px: bare detector rate on both images of a stereo frame, and the whole
+  pipeline's rate (detector on both images + decoding + the rest), also with the right boxes
+  found by row search (detector on the left image only).
+
+Run: ``.venv/bin/python benchmarks/bench_perception.py``
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "perception"))
+
+from perception_fixtures import distorted_calibration
+from yolo_like import build
+
+from fishaware.frames import Frame
+from fishaware.rig import StereoRigConfig
+from perception.bytetrack import ByteTracker
+from perception.calibration import StereoCalibration
+from perception.depth import DepthConfig, StereoDepth, observations_from_detections
+from perception.detector import GroundTruthDetector
+from perception.onnx_detector import DetectorConfig, OnnxDetector
+from perception.segment import segment_in_box
+from sim_tests.render import (
+    WaterOptics,
+    camera_pose_looking_north,
+    random_scene,
+    render_stereo,
+    to_record,
+)
+
+
+def timed(fn: Callable[[], object], repeats: int) -> float:
+    """Median wall time of ``fn`` in ms."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
+
+
+def scene_with_30_fins():
+    calib = StereoCalibration.from_rig(StereoRigConfig())
+    T = camera_pose_looking_north()
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        r = render_stereo(calib, T, *random_scene(calib, T, rng, 40), WaterOptics.clear(), rng)
+        det = GroundTruthDetector([to_record(r)], 0.03, seed)
+        left = det.detect(r.frame.left, 0.0, Frame.CAM_LEFT_OPTICAL)
+        right = det.detect(r.frame.right, 0.0, Frame.CAM_RIGHT_OPTICAL)
+        both = np.intersect1d(left.gt_fish_id, right.gt_fish_id)[:30]
+        if len(both) == 30:
+            left = left.select(np.isin(left.gt_fish_id, both))
+            right = right.select(np.isin(right.gt_fish_id, both))
+            return calib, r, left, right
+    raise RuntimeError("no seed gave 30 fins in both views")
+
+
+def main() -> int:
+    calib, r, left, right = scene_with_30_fins()
+    L, R = r.frame.left, r.frame.right
+    assert R is not None
+    reps = 15
+    rows: list[tuple[str, float]] = []
+    tracker = ByteTracker()
+    stamp = [0.0]
+
+    def track() -> None:
+        stamp[0] += 0.04
+        tracker.step(replace(left, stamp_s=stamp[0]))
+
+    rows.append(("ByteTrack step (30 boxes)", timed(track, reps)))
+    seg = StereoDepth(calib, DepthConfig(pipeline="segment_depth"))
+    seg_noref = StereoDepth(calib, DepthConfig(pipeline="segment_depth", refine=False))
+    box = StereoDepth(calib, DepthConfig(pipeline="bbox_depth"))
+    rows.append(
+        (
+            "SegmentDepth: match+segment+refine+triangulate",
+            timed(lambda: seg.process(L, R, left, right), reps),
+        )
+    )
+    rows.append(
+        (
+            "SegmentDepth without NCC refinement",
+            timed(lambda: seg_noref.process(L, R, left, right), reps),
+        )
+    )
+    rows.append(
+        ("BBoxDepth: match+triangulate", timed(lambda: box.process(L, R, left, right), reps))
+    )
+    rows.append(
+        (
+            "closed-loop path (no images)",
+            timed(lambda: observations_from_detections(calib, left, right, DepthConfig()), reps),
+        )
+    )
+    b = left.box_int_px
+    rows.append(
+        (
+            "in-box segmentation, per fin",
+            timed(lambda: [segment_in_box(L, x) for x in b], reps) / len(b),
+        )
+    )
+    rest_seg = rows[0][1] + rows[1][1]
+    rest_box = rows[0][1] + rows[3][1]
+    print(
+        f"\nPer stereo frame with {len(left)} fins (1920x1200, clear water), ms (median of {reps}):"
+    )
+    for name, ms in rows:
+        print(f"  {name:52s} {ms:8.2f}")
+    print(f"  {'total except detector, SegmentDepth':52s} {rest_seg:8.2f}")
+    print(f"  {'total except detector, BBoxDepth':52s} {rest_box:8.2f}")
+
+    # Rectifying points and regions vs whole frames (a distorted rig).
+    dc = distorted_calibration()
+    m1 = cv2.initUndistortRectifyMap(dc.K1, dc.D1, dc.R1, dc.P1, (1920, 1200), cv2.CV_32FC1)
+    m2 = cv2.initUndistortRectifyMap(dc.K2, dc.D2, dc.R2, dc.P2, (1920, 1200), cv2.CV_32FC1)
+    full = timed(
+        lambda: (cv2.remap(L, *m1, cv2.INTER_LINEAR), cv2.remap(R, *m2, cv2.INTER_LINEAR)), 5
+    )
+    pts = left.centre_px
+
+    def roi() -> None:
+        dc.rectify_points(pts, Frame.CAM_LEFT_OPTICAL)
+        bx = dc.rectify_boxes(left.xyxy_px, Frame.CAM_LEFT_OPTICAL)
+        for x1, y1, x2, y2 in bx:
+            dc.rectified_patch(
+                L, Frame.CAM_LEFT_OPTICAL, float(x1), float(y1), int(x2 - x1) + 1, int(y2 - y1) + 1
+            )
+
+    print("\nRectification, distorted rig, ms:")
+    print(f"  remap two full 1920x1200 frames                      {full:8.2f}")
+    print(f"  30 points + 30 boxes + 30 box patches (one view)      {timed(roi, 5):8.2f}")
+
+    print("\nYOLOv8n-sized detector (random weights), 2 threads, per stereo frame:")
+    head = ("input", "infer ms/img", "detector Hz", "pipeline Hz", "ratio", "row-search Hz")
+    print("  " + " ".join(f"{h:>{w}s}" for h, w in zip(head, (6, 13, 12, 12, 6, 14), strict=True)))
+    with tempfile.TemporaryDirectory() as tmp:
+        for px in (320, 640):
+            path = Path(tmp) / f"y{px}.onnx"
+            size = build(path, px)
+            det = OnnxDetector(path, DetectorConfig(threads=2, score_threshold=0.999))
+            infer = timed(lambda d=det: d.infer(L), 10)
+            pred, _, lb = det.infer(L)
+            dec = timed(
+                lambda d=det, p=pred, lb=lb: d.decode(
+                    p, None, lb, L.shape[:2], 0.0, Frame.CAM_LEFT_OPTICAL
+                ),
+                10,
+            )
+            bare_hz = 1e3 / (2 * infer)
+            pipe_hz = 1e3 / (2 * infer + 2 * dec + rest_seg)
+            search = StereoDepth(calib, DepthConfig(right_source="search"))
+            rest_search = rows[0][1] + timed(lambda s=search: s.process(L, R, left, None), 5)
+            search_hz = 1e3 / (infer + dec + rest_search)
+            print(
+                f"  {px:6d} {infer:13.1f} {bare_hz:12.2f} {pipe_hz:12.2f} "
+                f"{pipe_hz / bare_hz:6.2f} {search_hz:14.2f}"
+            )
+        print(
+            f"  (model: {size['params_M']:.2f} M parameters, "
+            f"{size['gflops_640']:.1f} GFLOPs at 640 px)"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
