@@ -67,3 +67,48 @@ estimation:
     body_length_default_sigma_m: 0.06  # sigma of a size measurement given without one, m
     body_length_sigma_floor_m: 0.01  # the refined body length is never claimed better than this, m
     body_length_range_m: [0.05, 2.0]  # size measurements outside this range are ignored, m
+
+# Perception (perception/): detector, 2D tracker, stereo association and depth.
+perception:
+  source: observation_model   # closed loop: observation_model (simulator boxes, fast) | images
+  detector:                   # Ultralytics ONNX export run with onnxruntime
+    score_threshold: 0.25
+    iou_threshold: 0.5        # class-aware NMS
+    classes: []               # class ids kept; empty keeps all
+    max_detections: 300
+    input_size_px: 640        # used only when the model's input size is dynamic
+    threads: 2
+  tracker:                    # ByteTrack; the lost buffer is in seconds, not frames
+    track_high_thresh: 0.5
+    track_low_thresh: 0.1
+    new_track_thresh: 0.6
+    match_thresh: 0.8
+    low_match_thresh: 0.5
+    unconfirmed_match_thresh: 0.7
+    lost_track_buffer_s: 1.2
+    fuse_score: true
+    position_noise_per_s: 0.25
+    velocity_noise_per_s: 0.8
+  depth:
+    pipeline: segment_depth   # segment_depth | bbox_depth
+    right_source: detector    # detector | search (find the left boxes along the right rows)
+    refine: true              # NCC + parabola sub-pixel disparity
+    sigma_pixel_px: 0.5
+    sigma_disparity_refined_px: 0.2
+    sigma_disparity_centroid_px: 0.6
+    sigma_disparity_box_frac: 0.04
+    fin_height_bl: 0.2        # caudal-fin span / body length, for the fin-based length estimate
+    body_length_rel_sigma: 0.2
+    stereo:
+      range_min_m: 0.3        # the disparity window follows from this working range
+      range_max_m: 6.0
+      row_tolerance_px: 2.0
+      row_tolerance_frac: 0.25
+      disparity_margin_frac: 0.15
+      sigma_row_frac: 0.06
+      sigma_log_size: 0.2
+      sigma_appearance: 0.25
+      max_cost: 30.0
+      min_search_ncc: 0.6
+      refine_radius_px: 3.0
+      min_refine_ncc: 0.5

@@ -148,3 +148,14 @@ def test_rectified_patch_matches_full_frame_remap():
         worst = max(worst, float(np.abs(patch - full[y0 : y0 + h, x0 : x0 + w]).max()))
     print("max grey-level difference patch vs full-frame remap", worst)
     assert worst <= 2.0
+
+
+def test_default_yaml_perception_section_is_the_dataclass_default():
+    from fishaware.config import load
+    from perception.runner import PerceptionConfig
+
+    root = Path(__file__).resolve().parents[2]
+    assert (
+        load(PerceptionConfig, root / "fishaware/config/default.yaml", "perception")
+        == PerceptionConfig()
+    )
