@@ -142,7 +142,7 @@ class MetricsRecorder:
         cfg, m = self.cfg, self.cfg.metrics
         path = np.asarray(self.path_m) if self.path_m else np.zeros((0, 3))
         length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) else 0.0
-        dur = float(self.recorded_s)
+        dur = round(float(self.recorded_s), 9)  # a sum of dt_s: drop float dust
         clear = np.asarray(self.min_clearance_bl)
         finite = clear[np.isfinite(clear)]
         objects = []
