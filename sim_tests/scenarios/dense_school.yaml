@@ -1,7 +1,7 @@
 # Dense school: the net inspection transect through 2,000 fish.
 name: dense_school
 description: Net inspection transect (2 m from the net, 8 m deep) through a dense school of 2,000 fish.
-duration_s: 90.0
+duration_s: 100.0
 seed: 4
 pen: {radius_m: 25.0, depth_m: 20.0}
 school: {n_fish: 2000}

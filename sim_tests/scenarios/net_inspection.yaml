@@ -2,7 +2,7 @@
 # school, against the fish: they circle clockwise seen from above, the vehicle flies anticlockwise.
 name: net_inspection
 description: Transect along the net wall (2 m from the net, 8 m deep, 40 deg of arc) against the circling school.
-duration_s: 90.0
+duration_s: 100.0
 dt_s: 0.1
 seed: 1
 controller: open_loop

@@ -1,7 +1,7 @@
 # Turbid water: the net inspection transect with 2.5 m visibility (the camera sees less).
 name: turbid
 description: Net inspection transect in turbid water (visibility 2.5 m).
-duration_s: 90.0
+duration_s: 100.0
 seed: 6
 pen: {radius_m: 25.0, depth_m: 20.0}
 school: {n_fish: 300}
