@@ -50,6 +50,9 @@ class MissionConfig:
     duration_s: float = spec(60.0, 0.0, 86400.0, "station keeping / hold duration, s")
     station_tolerance_m: float = spec(0.5, 0.01, 10.0, "station counts as held within this, m")
     sample_spacing_m: float = spec(0.05, 0.005, 1.0, "path discretisation, m")
+    max_lead_m: float = spec(
+        1.0, 0.0, 20.0, "how far the reference may run ahead of a lagging vehicle, m"
+    )
 
 
 def _arc(cfg: MissionConfig, depth_m: float, a0_deg: float, a1_deg: float) -> FloatArray:
@@ -126,6 +129,7 @@ class MissionTracker:
         self.progress_s_m = 0.0
         self.held_s = 0.0
         self._last_s: float | None = None
+        self._ref_s_m: float | None = None
 
     @property
     def is_path(self) -> bool:
@@ -183,9 +187,22 @@ class MissionTracker:
             complete = self.progress_s_m >= self.length_m - 0.05
             if complete:
                 self.progress_s_m = self.length_m
-            s = self.progress_s_m + speed * (times_s - times_s[0])
-            # Lead the vehicle slightly so a lagging vehicle is pulled along, not held back.
-            s = s + min(speed * 1.0, self.length_m - self.progress_s_m)
+            # The reference's own progress runs at the (scaled) speed in time, so a vehicle on
+            # schedule sees a dynamically consistent reference (no chasing a lead, no cutting
+            # arcs); it may run at most max_lead_m ahead of the vehicle (a lagging vehicle is
+            # pulled along, never left chasing a reference that ran away) and never behind it.
+            if self._ref_s_m is None:
+                self._ref_s_m = self.progress_s_m
+            else:
+                self._ref_s_m += speed * dt
+            self._ref_s_m = float(
+                np.clip(
+                    self._ref_s_m,
+                    self.progress_s_m,
+                    min(self.progress_s_m + self.cfg.max_lead_m, self.length_m),
+                )
+            )
+            s = self._ref_s_m + speed * (times_s - now_s)
             pos, tan = self.point_at(s)
             yaw_tan = np.arctan2(tan[:, 1], tan[:, 0])
             horiz = np.hypot(tan[:, 0], tan[:, 1]) > 1e-6
