@@ -154,10 +154,14 @@ def write_run(res: RunResult, out_dir: Path, plots: bool = True) -> None:
         "",
         cfg.description,
         "",
-        f"Controller: **{cfg.controller}** (the fish-unaware baseline flies the mission "
-        "reference and ignores the fish). Clearance is hull circle to the nearest point of a "
-        "fish body, in that fish's body lengths; the standoff is "
-        f"{cfg.metrics.standoff_bl:g} BL.",
+        f"Controller: **{cfg.controller}** ("
+        + (
+            "the fish-unaware baseline: flies the mission reference and ignores the fish"
+            if cfg.controller == "open_loop"
+            else "zero command: the vehicle only drifts with the current"
+        )
+        + "). Clearance is hull circle to the nearest point of a fish body, in that fish's "
+        f"body lengths; the standoff is {cfg.metrics.standoff_bl:g} BL.",
         "",
         "| metric | value |",
         "|---|---|",
