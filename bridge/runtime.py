@@ -63,6 +63,9 @@ class RuntimeConfig:
         0.85, 0.1, 1.0, "fraction of commanded horizontal velocity assumed achieved (no DVL)"
     )
     record_fish_every_s: float = spec(0.2, 0.0, 10.0, "period of fish/markers in the MCAP, s")
+    max_frame_wait_s: float = spec(
+        0.5, 0.0, 5.0, "longest a frame waits for telemetry that brackets its stamp, s"
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,6 +141,7 @@ class Runtime:
         self._dr_last_s: float | None = None
         self._last_sent: VelocityCommand | None = None
         self._last_fish_record_s = -np.inf
+        self._pending: list[FishObservations] = []
 
     # ----------------------------------------------------------------------- engage
     def engage(self, timeout_s: float = 10.0) -> CommandPath:
@@ -195,14 +199,36 @@ class Runtime:
             return np.zeros(2)
         return self.cfg.dead_reckoning_gain * self._last_sent.velocity_m_s[:2]
 
+    def _ready_frames(self) -> list[FishObservations]:
+        """Frames the pose history now brackets; newer ones wait for the next telemetry.
+
+        A frame is never paired with an extrapolated pose: it waits (at most
+        ``cfg.max_frame_wait_s``) until telemetry at or after its stamp has arrived.
+        """
+        span = self.poses.span_s
+        if span is None:
+            if len(self._pending) and self._pending[-1].stamp_s - self._pending[0].stamp_s > 1.0:
+                self._pending = self._pending[-1:]  # no telemetry yet: keep only the newest
+            return []
+        newest = span[1]
+        ready = [f for f in self._pending if f.stamp_s <= newest]
+        waiting = [f for f in self._pending if f.stamp_s > newest]
+        if waiting and newest - waiting[0].stamp_s < -self.cfg.max_frame_wait_s:
+            ready.extend(waiting)  # telemetry is late: let the pose history refuse and count
+            waiting = []
+        self._pending = waiting
+        return ready
+
     def step(self, now_s: float) -> TickReport:
         """One tick of the loop at time ``now_s`` (see the module docstring)."""
         self.counters.ticks += 1
         raw = self.link.latest_state(max_age_s=float("inf"))
         state = None if raw is None else self._estimate(raw, now_s)
-        if state is not None:
-            self.poses.add_state(state)
-        frames = self.source.poll(now_s)
+        if state is not None and np.isfinite(state.attitude_stamp_s):
+            # the pose is the attitude's (position and depth stream at the same rate)
+            self.poses.add(state.attitude_stamp_s, state.pose)
+        self._pending.extend(self.source.poll(now_s))
+        frames = self._ready_frames()
         latency = float("nan")
         for obs in frames:
             self.counters.observation_frames += 1

@@ -5,8 +5,8 @@ the perception is, whether the planner succeeded) and gets back a ``Decision``: 
 commands may go to the vehicle at all, and a scale for the planner's command (used to slow to a
 stop when perception goes stale). The reactions:
 
-- link not heard for ``link_timeout_s`` -> LINK_LOST: stop commanding, report; resume when
-  heard again (if the vehicle is still armed in our mode).
+- nothing heard for ``link_timeout_s``, or no heartbeat for ``heartbeat_timeout_s`` ->
+  LINK_LOST: stop commanding, report; resume when heard again (if still armed in our mode).
 - telemetry (attitude/depth, or position when the vehicle has one) older than the timeouts ->
   TELEMETRY_STALE: one explicit stop, then stop commanding.
 - vehicle disarmed, or its mode changed, by someone else -> PILOT_OVERRIDE: stop commanding and
@@ -43,7 +43,12 @@ class RuntimeMode(Enum):
 class WatchdogConfig:
     """Timeouts of the runtime's watchdogs."""
 
-    link_timeout_s: float = spec(1.0, 0.1, 30.0, "autopilot not heard for this long: link lost, s")
+    link_timeout_s: float = spec(
+        1.0, 0.1, 30.0, "no message from the autopilot for this long: link lost, s"
+    )
+    heartbeat_timeout_s: float = spec(
+        2.5, 0.5, 30.0, "no HEARTBEAT (sent at 1 Hz) for this long: link lost, s"
+    )
     telemetry_timeout_s: float = spec(
         0.5, 0.05, 30.0, "attitude/depth older than this: telemetry stale, s"
     )
@@ -114,7 +119,11 @@ class Supervisor:
         cfg = self.cfg
         if self.mode == RuntimeMode.PILOT_OVERRIDE:
             return Decision(self.mode, False, 0.0, False, "pilot has control")
-        if state is None or now_s - state.heartbeat_stamp_s > cfg.link_timeout_s:
+        if (
+            state is None
+            or now_s - state.stamp_s > cfg.link_timeout_s
+            or now_s - state.heartbeat_stamp_s > cfg.heartbeat_timeout_s
+        ):
             self._enter(now_s, RuntimeMode.LINK_LOST, "autopilot not heard")
             self._stop_sent = False
             return Decision(self.mode, False, 0.0, False, "link lost: not commanding")

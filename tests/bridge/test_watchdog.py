@@ -38,8 +38,13 @@ def test_nominal(sup):
 
 
 def test_link_lost_stops_commanding_and_recovers(sup):
-    d = sup.decide(10.0, state(10.0, hb=8.5), 9.9, True, False)
+    # heartbeats come at 1 Hz: 1.5 s without one is normal jitter, 3 s is a lost link
+    assert sup.decide(10.0, state(10.0, hb=8.5), 9.9, True, False).mode == RuntimeMode.ACTIVE
+    d = sup.decide(10.0, state(10.0, hb=7.0), 9.9, True, False)
     assert d.mode == RuntimeMode.LINK_LOST and not d.send
+    # nothing at all heard for over a second: lost, whatever the heartbeat said
+    stale = state(8.8)
+    assert sup.decide(10.0, stale, 9.9, True, False).mode == RuntimeMode.LINK_LOST
     assert sup.decide(10.0, None, 9.9, True, False).mode == RuntimeMode.LINK_LOST
     d = sup.decide(11.0, state(11.0), 10.9, True, False)
     assert d.mode == RuntimeMode.ACTIVE and d.send
