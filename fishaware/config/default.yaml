@@ -34,6 +34,7 @@ mission:
   depth_m: 8.0
   start_deg: 0.0
   end_deg: 60.0
+  max_lead_m: 1.0           # the reference runs at most this far ahead of a lagging vehicle
 
 # Estimation (estimation/, docs/estimation.md): vehicle pose history and the 3D fish tracker.
 # Process noise is a white-acceleration amplitude, (m/s^2)/sqrt(Hz); times are seconds.
@@ -112,3 +113,50 @@ perception:
       min_search_ncc: 0.6
       refine_radius_px: 3.0
       min_refine_ncc: 0.5
+
+# Planner (planner/, docs/planner.md): the fish-aware MPC. The vehicle radius in every
+# standoff is vehicle_body.hull_radius_m; the pen here must match the simulator's pen.
+planner:
+  horizon_steps: 20  # number of stages H in the horizon
+  dt_s: 0.25  # stage length, s
+  max_speed_horizontal_m_s: 0.5  # horizontal speed limit, m/s
+  max_speed_vertical_m_s: 0.3  # vertical speed limit, m/s
+  max_yaw_rate_deg_s: 30.0  # yaw rate limit, deg/s
+  max_accel_horizontal_m_s2: 0.4  # north/east acceleration limit, m/s^2
+  max_accel_vertical_m_s2: 0.3  # vertical acceleration limit, m/s^2
+  max_yaw_accel_deg_s2: 60.0  # yaw acceleration limit, deg/s^2
+  weight_position_horizontal: 4.0  # north/east tracking, 1/m^2
+  weight_position_vertical: 8.0  # depth tracking, 1/m^2
+  weight_yaw: 1.0  # heading tracking, 1/rad^2
+  weight_velocity: 1.0  # feed-forward velocity tracking, s^2/m^2
+  weight_yaw_rate: 0.1  # yaw rate, s^2/rad^2
+  weight_accel: 0.5  # control effort (acceleration), s^4/m^2
+  weight_yaw_accel: 0.1  # control effort (yaw acceleration), s^4/rad^2
+  weight_smoothness: 2.0  # change of acceleration between stages
+  terminal_weight_factor: 4.0  # extra weight on the last stage's tracking
+  slack_linear_weight: 500.0  # soft-constraint slack penalty, 1/m
+  slack_quadratic_weight: 200.0  # soft-constraint slack penalty, 1/m^2
+  standoff_body_lengths: 3.8  # k_BL: soft standoff in body lengths (plus vehicle radius and z sigma)
+  hard_min_body_lengths: 1.0  # hard minimum in body lengths (plus vehicle radius), never planned through
+  sigma_multiplier: 1.0  # z: standoff grows by z times the position sigma
+  max_fish: 50  # most fish given constraints in one solve
+  relevance_margin_m: 0.5  # fish that cannot come this close to the standoff are left out, m
+  pen_centre_m: [0.0, 0.0]  # net pen centre (north, east), m
+  pen_radius_m: 25.0  # net radius, m
+  net_margin_m: 0.5  # keep the hull this far inside the net, m
+  min_depth_m: 0.5  # shallowest planned depth, m
+  max_depth_m: 20.0  # deepest planned depth, m
+  slowdown_start_body_lengths: 8.0  # fish closer than this (body lengths + radius) slow the vehicle
+  slowdown_closeness_gain: 0.6  # speed reduction at the hard minimum
+  slowdown_flee_gain: 0.4  # extra reduction for a fish fleeing fast
+  flee_speed_ref_m_s: 0.5  # fleeing speed giving the full flee reduction
+  min_speed_scale: 0.2  # the slowdown never goes below this fraction
+  back_away_speed_m_s: 0.3  # speed of the back-away fallback, m/s
+  max_scp_iterations: 1  # QP solves per tick (1: real-time iteration, the plan converges across ticks)
+  scp_tolerance_m: 0.005  # SCP stops when the plan moves less than this
+  time_budget_s: 0.08  # over this solve time the plan is discarded, s
+  verify_tolerance_m: 0.005  # allowed hard-minimum shortfall in checks, m
+  osqp_eps_abs: 0.0003  # OSQP absolute tolerance
+  osqp_eps_rel: 0.0003  # OSQP relative tolerance
+  osqp_max_iter: 4000  # OSQP iteration limit
+  osqp_polish: true  # OSQP solution polishing (exact active set)
