@@ -7,6 +7,7 @@ caller the URL a GCS (the bridge, MAVProxy) connects to.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import socket
 import threading
@@ -44,6 +45,24 @@ class _TcpServer(mavutil.mavtcpin):  # type: ignore[misc]
         return data
 
 
+class _UdpServer(mavutil.mavudp):  # type: ignore[misc]
+    """pymavlink's udpin, but one unreachable GCS address does not starve the others.
+
+    pymavlink stops at the first socket error while looping over its clients; a GCS that
+    reopened its socket on a new port then never hears back. Send to each address separately.
+    """
+
+    def write(self, buf: bytes) -> None:
+        now = time.time()
+        for addr in list(self.clients):
+            if len(self.clients) > 1 and self.clients_last_alive.get(addr, 0.0) + 1.0 < now:
+                self.clients.discard(addr)
+                self.clients_last_alive.pop(addr, None)
+                continue
+            with contextlib.suppress(OSError):
+                self.port.sendto(buf, addr)
+
+
 def open_endpoint(
     url: str, sysid: int = 1, compid: int = 1, signing_key: bytes | None = None
 ) -> Any:
@@ -54,12 +73,12 @@ def open_endpoint(
     """
     if url.startswith("tcpin:"):
         conn = _TcpServer(url[len("tcpin:") :], source_system=sysid, source_component=compid)
-    else:
-        # udp_timeout: a GCS silent for 1 s is dropped from the reply list (a GCS that reopened
-        # its socket on a new port would otherwise shadow the live one).
-        conn = mavutil.mavlink_connection(
-            url, source_system=sysid, source_component=compid, udp_timeout=1.0
+    elif url.startswith("udpin:"):
+        conn = _UdpServer(
+            url[len("udpin:") :], input=True, source_system=sysid, source_component=compid
         )
+    else:
+        conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
     if signing_key is not None:
         conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None)
     return conn
