@@ -108,6 +108,9 @@ def _descriptors(
         w = max(round(x2 - x1), 2)
         h = max(round(y2 - y1), 2)
         patch = _grey(calib.rectified_patch(grey, camera, round(x1), round(y1), w, h))
+        step = max(1, max(w, h) // (4 * _DESC_PX))  # thin out big patches before averaging
+        if step > 1:
+            patch = np.ascontiguousarray(patch[::step, ::step])
         small = cv2.resize(patch, (_DESC_PX, _DESC_PX), interpolation=cv2.INTER_AREA)
         v = small.astype(np.float64).ravel()
         v -= v.mean()
@@ -260,6 +263,10 @@ def refine_disparity(
     strip = _grey(
         calib.rectified_patch(right_image, Frame.CAM_RIGHT_OPTICAL, sx0, y1, w + 2 * r, h)
     )
+    rows = max(1, h // 32)  # tall boxes: every k-th row (same rows in both) keeps x precision
+    if rows > 1:
+        tmpl = np.ascontiguousarray(tmpl[::rows])
+        strip = np.ascontiguousarray(strip[::rows])
     scores = _ncc_row(tmpl, strip)  # index k <-> disparity d_int + r - k
     k = int(np.argmax(scores))
     if k == 0 or k == len(scores) - 1:

@@ -107,3 +107,39 @@ def score_frames(
                     s.range_gt_m.append(float(ranges[k]))
                     s.range_err_m.append(float(np.linalg.norm(p) - ranges[k]))
     return scores
+
+
+def main() -> int:
+    """Print the table: ``python -m sim_tests.render_eval [--scale 1.0] [--seeds 8]``."""
+    import argparse
+
+    from fishaware.rig import StereoRigConfig
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--scale", type=float, default=1.0, help="resolution x 1920x1200")
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--fish", type=int, default=30)
+    a = ap.parse_args()
+    calib = StereoCalibration.from_rig(StereoRigConfig())
+    if a.scale != 1.0:
+        calib = calib.scaled(a.scale)
+    print(f"{calib.image_width_px}x{calib.image_height_px}, {a.seeds} seeds x {a.fish} fish")
+    head = "water   pipeline        visible  matched  wrong   " + "  ".join(
+        f"{lo:.1f}-{hi:.1f} m" for lo, hi in RANGE_BANDS_M
+    )
+    print(head)
+    for name, water in (("clear", WaterOptics.clear()), ("turbid", WaterOptics.turbid())):
+        for pipe, s in score_frames(calib, range(100, 100 + a.seeds), water, a.fish).items():
+            bands = "  ".join(
+                f"{100 * e:6.2f}%" if n else "      - "
+                for e, n in (s.median_rel_error(lo, hi) for lo, hi in RANGE_BANDS_M)
+            )
+            print(
+                f"{name:7s} {pipe:15s} {s.visible_both:7d} {100 * s.match_ratio:6.1f}% "
+                f"{100 * s.wrong_rate:5.2f}%  {bands}"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
