@@ -176,3 +176,44 @@ def test_calib_check_cli(tmp_path: Path, capsys):
     err = capsys.readouterr().err
     print(err)
     assert "bad.yaml: T: expected a baseline of 5-2000 mm, found 0.042 mm" in err
+
+
+def test_perceive_reads_a_side_by_side_video_and_rejects_a_bad_model(tmp_path: Path, capsys):
+    import cv2
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    small = CAL.scaled(0.5)
+    rec = write_recording(tmp_path / "rec", small, 3, 12, WaterOptics.clear(), 8)
+    video = rec / "sbs.avi"
+    w, h = small.image_width_px, small.image_height_px
+    vw = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"MJPG"), 25.0, (2 * w, h))
+    for i in range(3):
+        left = cv2.imread(str(rec / "left" / f"{i:06d}.png"))
+        right = cv2.imread(str(rec / "right" / f"{i:06d}.png"))
+        vw.write(np.hstack([left, right]))
+    vw.release()
+    args = ["perceive", "--video", str(video), "--calib", str(rec / "calib.yaml"), "--no-video"]
+    rc = fishaware_main([*args, "--out", str(tmp_path / "o1"), "--pipeline", "bbox_depth"])
+    out = capsys.readouterr().out
+    print(out)
+    assert rc == 0 and "frames 3" in out and "ground-truth boxes" in out
+    summary = json.loads((tmp_path / "o1" / "summary.json").read_text())
+    assert summary["pipeline"] == "bbox_depth" and summary["fish_observations"] >= 6
+    # A model whose output is not an Ultralytics layout: one sentence naming file and shapes.
+    bad = tmp_path / "bad.onnx"
+    init = numpy_helper.from_array(np.zeros((1, 84), np.float32), "c")
+    graph = helper.make_graph(
+        [helper.make_node("Identity", ["c"], ["out"])],
+        "g",
+        [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, 64, 64])],
+        [helper.make_tensor_value_info("out", TensorProto.FLOAT, [1, 84])],
+        initializer=[init],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx.save(model, bad)
+    rc = fishaware_main([*args, "--out", str(tmp_path / "o2"), "--detector", str(bad)])
+    err = capsys.readouterr().err
+    print(err)
+    assert rc == 1 and "bad.onnx: expected outputs" in err and "found [1, 84]" in err
