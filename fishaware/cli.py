@@ -16,6 +16,7 @@ from collections.abc import Sequence
 # name -> (module, one-line help). Add a line here when a package gains a subcommand.
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("sim_tests.cli_sim", "run a simulated scenario and write metrics, report and plots"),
+    "plan-demo": ("planner.cli_plan", "the MPC flying a mission among synthetic fish"),
     "evaluate": (
         "perception.evaluate_cli",
         "run several perception pipelines on recordings: the paper's tables and plots",
