@@ -217,3 +217,26 @@ def test_perceive_reads_a_side_by_side_video_and_rejects_a_bad_model(tmp_path: P
     err = capsys.readouterr().err
     print(err)
     assert rc == 1 and "bad.onnx: expected outputs" in err and "found [1, 84]" in err
+
+
+def test_pipeline_on_a_distorted_misaligned_rig():
+    """Lens distortion and a few mrad of misalignment: boxes, patches and points are rectified."""
+    import cv2
+
+    K1 = np.array([[1325.0, 0.0, 955.0], [0.0, 1322.0, 603.0], [0.0, 0.0, 1.0]])
+    K2 = np.array([[1318.0, 0.0, 968.0], [0.0, 1316.0, 596.0], [0.0, 0.0, 1.0]])
+    R, _ = cv2.Rodrigues(np.array([0.004, -0.012, 0.002]))
+    calib = StereoCalibration(
+        1920, 1200, K1, [-0.12, 0.05, 5e-4, -3e-4, 0.0], K2, [-0.10, 0.04, -4e-4, 2e-4, 0.0],
+        R, [-0.0419, 0.0004, 0.0007], source="distorted",
+    ).scaled(0.5)  # fmt: skip
+    scores = score_frames(calib, range(300, 303), WaterOptics.clear())
+    seg, box = scores["segment_depth"], scores["bbox_depth"]
+    errs = [seg.median_rel_error(*b)[0] for b in RANGE_BANDS_M[:3]]
+    print(
+        f"distorted rig: matched {100 * seg.match_ratio:.1f}% of {seg.visible_both}, wrong "
+        f"{100 * seg.wrong_rate:.2f}%, SegmentDepth {np.round(100 * np.array(errs), 2)} %, "
+        f"BBoxDepth {np.round([100 * box.median_rel_error(*b)[0] for b in RANGE_BANDS_M[:3]], 2)} %"
+    )
+    assert seg.match_ratio >= 0.97 and seg.wrong_rate <= 0.01
+    assert max(errs) <= 0.02
