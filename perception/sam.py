@@ -19,8 +19,12 @@ a light prompt **decoder** run once per box. The layouts read here are those of 
 background thread on the newest frame it was handed (older pending frames are dropped);
 ``every_n`` runs it inline on selected frames. Each frame's boxes are decoded with the newest
 embedding that is still valid (younger than ``max_embedding_age_s`` and from an image that
-has not changed more than ``max_image_change`` since); otherwise the frame falls back to the
-weight-free in-box segmentation (``perception.segment``) and says so.
+has not changed more than ``max_image_change`` since). Fish move while the camera may not, so
+validity is also checked per box: a box is decoded from the embedding only if its region of a
+quarter-resolution grey copy changed less than ``max_box_change`` since the embedding's image
+(the fin has not moved), and at most ``max_decoded_boxes`` boxes (the largest, i.e. nearest)
+are decoded per frame, because the decoder costs per box. Every other box gets the weight-free
+in-box segmentation (``perception.segment``), and the result says which boxes got which.
 """
 
 from __future__ import annotations
@@ -50,7 +54,7 @@ _DECODER_INPUTS = {
     "has_mask_input",
     "orig_im_size",
 }
-_THUMB_WH = (64, 40)
+_SMALL_SCALE = 0.25  # the change tests compare quarter-resolution grey images
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,7 +69,13 @@ class SamConfig:
     every_n_frames: int = spec(10, 1, 10000, "every_n: encode one frame in this many")
     max_embedding_age_s: float = spec(1.5, 0.0, 3600.0, "older embeddings are not used, s")
     max_image_change: float = spec(
-        12.0, 0.0, 255.0, "embedding reused only while the grey thumbnail changed less (DN)"
+        12.0, 0.0, 255.0, "embedding reused only while the whole image changed less (mean DN)"
+    )
+    max_box_change: float = spec(
+        6.0, 0.0, 255.0, "a box is decoded only while its region changed less (mean DN)"
+    )
+    max_decoded_boxes: int = spec(
+        4, 0, 10000, "most boxes decoded per frame (largest first); the rest in-box segmented"
     )
     mask_threshold: float = spec(0.0, -100.0, 100.0, "mask logit threshold")
     fallback: Literal["classical", "empty"] = spec(
@@ -82,18 +92,20 @@ class Embedding:
         value: (1, 256, h, w) float32 image embedding.
         stamp_s: stamp of the image it was computed from, s.
         image_hw: that image's (H, W), px.
-        thumb: (40, 64) float32 grey thumbnail of that image, for the change test.
+        small: quarter-resolution float32 grey copy of that image, for the change tests.
     """
 
     value: NDArray[np.float32]
     stamp_s: float
     image_hw: tuple[int, int]
-    thumb: NDArray[np.float32]
+    small: NDArray[np.float32]
 
 
-def _thumb(image: NDArray[np.uint8]) -> NDArray[np.float32]:
+def _small(image: NDArray[np.uint8]) -> NDArray[np.float32]:
     g = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    return np.asarray(cv2.resize(g, _THUMB_WH, interpolation=cv2.INTER_AREA), dtype=np.float32)
+    H, W = g.shape
+    size = (max(1, round(W * _SMALL_SCALE)), max(1, round(H * _SMALL_SCALE)))
+    return np.asarray(cv2.resize(g, size, interpolation=cv2.INTER_AREA), dtype=np.float32)
 
 
 class SamEncoder:
@@ -143,7 +155,7 @@ class SamEncoder:
                 f"found {list(value.shape)}"
             )
         H, W = image.shape[:2]
-        return Embedding(value, stamp_s, (int(H), int(W)), _thumb(image))
+        return Embedding(value, stamp_s, (int(H), int(W)), _small(image))
 
 
 class SamDecoder:
@@ -209,13 +221,15 @@ class SegmentResult:
 
     Attributes:
         masks: per detection, a mask cropped to its ``box_int_px``.
-        source: ``sam`` (decoded from an embedding) or ``fallback``.
+        source: ``sam`` (some boxes decoded from an embedding) or ``fallback`` (none).
         embedding_age_s: age of the embedding used, s (NaN for fallback).
+        decoded: (n,) which boxes were decoded by the SAM-class model.
     """
 
     masks: tuple[NDArray[np.bool_], ...]
     source: Literal["sam", "fallback"]
     embedding_age_s: float
+    decoded: NDArray[np.bool_]
 
 
 class SamSegmenter:
@@ -288,14 +302,47 @@ class SamSegmenter:
                 self._busy = False
                 self._lock.notify_all()
 
-    def valid(self, emb: Embedding | None, image: NDArray[np.uint8], now_s: float) -> bool:
-        """Whether ``emb`` may be reused for ``image`` at ``now_s`` (age and image change)."""
-        if emb is None or emb.image_hw != tuple(image.shape[:2]):
+    def valid(
+        self,
+        emb: Embedding | None,
+        small: NDArray[np.float32],
+        image_hw: tuple[int, ...],
+        now_s: float,
+    ) -> bool:
+        """Whether ``emb`` may be reused at ``now_s`` for an image (age and whole-image change)."""
+        if emb is None or emb.image_hw != tuple(image_hw) or emb.small.shape != small.shape:
             return False
         if now_s - emb.stamp_s > self.cfg.max_embedding_age_s or now_s < emb.stamp_s - 1e-9:
             return False
-        change = float(np.mean(np.abs(_thumb(image) - emb.thumb)))
-        return change <= self.cfg.max_image_change
+        return float(np.mean(np.abs(small - emb.small))) <= self.cfg.max_image_change
+
+    def boxes_to_decode(
+        self, emb: Embedding, small: NDArray[np.float32], dets: Detections
+    ) -> NDArray[np.bool_]:
+        """(n,) boxes whose region is unchanged since the embedding, the largest first, capped."""
+        h, w = small.shape
+        unchanged = np.zeros(len(dets), dtype=bool)
+        for i, (x1, y1, x2, y2) in enumerate(dets.xyxy_px):
+            a0 = int(np.clip(np.floor((x1 + 0.5) * _SMALL_SCALE), 0, w - 1))
+            b0 = int(np.clip(np.floor((y1 + 0.5) * _SMALL_SCALE), 0, h - 1))
+            a1 = int(np.clip(np.ceil((x2 + 0.5) * _SMALL_SCALE), a0 + 1, w))
+            b1 = int(np.clip(np.ceil((y2 + 0.5) * _SMALL_SCALE), b0 + 1, h))
+            d = np.abs(small[b0:b1, a0:a1] - emb.small[b0:b1, a0:a1])
+            unchanged[i] = float(d.mean()) <= self.cfg.max_box_change
+        area = (dets.xyxy_px[:, 2] - dets.xyxy_px[:, 0]) * (dets.xyxy_px[:, 3] - dets.xyxy_px[:, 1])
+        order = np.flatnonzero(unchanged)[np.argsort(-area[unchanged], kind="stable")]
+        out = np.zeros(len(dets), dtype=bool)
+        out[order[: self.cfg.max_decoded_boxes]] = True
+        return out
+
+    def _classical(
+        self, image: NDArray[np.uint8], dets: Detections
+    ) -> tuple[NDArray[np.bool_], ...]:
+        if self.cfg.fallback == "classical":
+            return segment_detections(image, dets)
+        return tuple(
+            np.zeros((int(b[3] - b[1]), int(b[2] - b[0])), dtype=bool) for b in dets.box_int_px
+        )
 
     def segment(self, image: NDArray[np.uint8], dets: Detections, now_s: float) -> SegmentResult:
         """This frame's masks; hands the frame to the encoder as the schedule says."""
@@ -312,18 +359,27 @@ class SamSegmenter:
                 self._latest = self._encode(image, now_s)
                 self.encodes += 1
             emb = self._latest
-        if len(dets) and self.valid(emb, image, now_s):
-            assert emb is not None  # valid() is False for None
-            self.sam_frames += 1
-            return SegmentResult(self._decode(emb, dets), "sam", now_s - emb.stamp_s)
-        self.fallback_frames += 1
-        if self.cfg.fallback == "classical":
-            masks = segment_detections(image, dets)
-        else:
-            masks = tuple(
-                np.zeros((int(b[3] - b[1]), int(b[2] - b[0])), dtype=bool) for b in dets.box_int_px
-            )
-        return SegmentResult(masks, "fallback", float("nan"))
+        n = len(dets)
+        decoded = np.zeros(n, dtype=bool)
+        if n and emb is not None:
+            small = _small(image)
+            if self.valid(emb, small, image.shape[:2], now_s):
+                decoded = self.boxes_to_decode(emb, small, dets)
+        if not decoded.any():
+            self.fallback_frames += 1
+            return SegmentResult(self._classical(image, dets), "fallback", float("nan"), decoded)
+        assert emb is not None  # decoded is all False without an embedding
+        self.sam_frames += 1
+        idx = np.flatnonzero(decoded)
+        sam_masks = self._decode(emb, dets.select(idx))
+        rest = np.flatnonzero(~decoded)
+        other = self._classical(image, dets.select(rest)) if len(rest) else ()
+        masks: list[NDArray[np.bool_]] = [np.zeros((0, 0), dtype=bool)] * n
+        for k, m in zip(idx, sam_masks, strict=True):
+            masks[k] = m
+        for k, m in zip(rest, other, strict=True):
+            masks[k] = m
+        return SegmentResult(tuple(masks), "sam", now_s - emb.stamp_s, decoded)
 
     def wait_idle(self, timeout_s: float) -> bool:
         """Block until the encoder has no pending or running frame (tests, end of a recording)."""

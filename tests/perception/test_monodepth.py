@@ -17,11 +17,11 @@ from perception.monodepth import (
 )
 from perception.onnx_io import ModelError
 from tests.perception.onnx_graphs import depth_model, sam_encoder
+from tests.perception.route_scenes import row_depth_scene
 
 CAL = StereoCalibration.from_rig(StereoRigConfig()).scaled(0.5)  # 960 x 600
-# The test model's output is y_n = (y + 0.5) / h; the scenes put fins at 1/Z = A - B y_n, so the
-# model is a relative inverse-depth map with unknown scale (-1/B) and shift (A/B).
-A, B = 1.6, 1.3
+# The test model's output is y_n = (y + 0.5) / h and the scenes put fins at 1/Z = a - b y_n
+# (tests/perception/route_scenes.py): a relative inverse-depth map of unknown scale and shift.
 
 
 def test_scale_shift_fit_known_answer_with_outliers():
@@ -61,25 +61,6 @@ def test_online_fit_forgets_pairs_older_than_the_window():
     assert len(of) == 5 * 5  # only the last 2 s (five frames) are kept
 
 
-def _scene(rng, n):
-    """Fins whose depth follows the test model: 1/Z = A - B y_n at their image row."""
-    from sim_tests.fish_geometry import FIN_OFFSET_BL
-    from sim_tests.render import camera_pose_looking_north
-
-    T = camera_pose_looking_north()
-    W, H = CAL.image_width_px, CAL.image_height_px
-    u = rng.uniform(0.06 * W, 0.94 * W, n)
-    v = rng.uniform(0.08 * H, 0.92 * H, n)
-    z = 1.0 / (A - B * (v + 0.5) / H)
-    K = CAL.K1
-    fin_cam = np.column_stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z])
-    heading = rng.uniform(-np.pi, np.pi, n)
-    d = np.column_stack([np.cos(heading), np.sin(heading), np.zeros(n)])
-    bl = rng.normal(0.44, 0.04, n)
-    centre = T.apply(fin_cam) + FIN_OFFSET_BL * bl[:, None] * d
-    return T, centre, d, bl, np.arange(n, dtype=np.int64)
-
-
 def test_monocular_route_with_scale_fit_tracks_stereo_depth_within_10_percent(tmp_path):
     from sim_tests.render import WaterOptics, render_stereo, to_record
 
@@ -89,7 +70,7 @@ def test_monocular_route_with_scale_fit_tracks_stereo_depth_within_10_percent(tm
     rng = np.random.default_rng(7)
     rel_stereo, rel_gt, n_fins, n_left = [], [], 0, 0
     for f in range(5):
-        T, *scene = _scene(rng, 16)
+        T, *scene = row_depth_scene(CAL, rng, 16)
         r = render_stereo(CAL, T, *scene, WaterOptics.clear(), rng, stamp_s=0.2 * f, index=f)
         det = GroundTruthDetector([to_record(r, 8, 0.3)], 0.03, seed=f)
         assert r.frame.right is not None

@@ -149,3 +149,22 @@ def test_wrong_sam_files_are_reported(models, tmp_path):
         SamEncoder(other)
     with pytest.raises(ValueError, match="encoder_path/decoder_path"):
         SamSegmenter.from_config(SamConfig())
+
+
+def test_boxes_are_decoded_only_where_the_fish_has_not_moved_and_within_the_cap(models):
+    enc, dec = SamEncoder(models[0]), SamDecoder(models[1], S)
+    cfg = SamConfig(schedule="every_n", every_n_frames=100, max_decoded_boxes=2)
+    seg = SamSegmenter(enc.encode, dec.masks, cfg)
+    img = _image()
+    first = seg.segment(img, _dets(), 0.0)
+    areas = (BOXES[:, 2] - BOXES[:, 0]) * (BOXES[:, 3] - BOXES[:, 1])
+    print("decoded", first.decoded, "areas", areas)
+    # Cap 2: the two largest boxes are decoded, the smallest is segmented in-box.
+    assert first.decoded.tolist() == [True, True, False]
+    moved = img.copy()
+    moved[30:90, 40:120] = 255 - moved[30:90, 40:120]  # something moved inside box 0
+    r = seg.segment(moved, _dets(), 0.1)
+    print("after a change in box 0:", r.decoded)
+    assert r.decoded.tolist() == [False, True, True]
+    want = _ellipse(BOXES[1], _dets().box_int_px[1])
+    assert (r.masks[1] == want).mean() > 0.99
