@@ -135,3 +135,24 @@ def test_stereo_depth_bbox_and_segment_agree_on_a_synthetic_pair():
         print(pipe, obs.position_m)
         assert len(obs) == 1
         assert abs(obs.position_m[0, 2] - CAL.focal_px * CAL.baseline_m / round(d)) < 0.01
+
+
+def test_segment_depth_uses_masks_from_a_segmentation_head_when_given():
+    img = np.full((1200, 1920, 3), 110, np.uint8)
+    right = img.copy()
+    d = 37
+    tex = _textured(60, 40, 9)
+    for im, x in ((img, 900), (right, 900 - d)):
+        im[500:560, x : x + 40] = np.stack([tex // 2] * 3, axis=-1)
+    lb = np.array([[899.5, 499.5, 939.5, 559.5]])
+    half = np.zeros((60, 41), bool)  # box_int_px covers x 899..940, y 499..560
+    half[:, :21] = True  # the head says: only the left half is fin
+    left = Detections(0.0, Frame.CAM_LEFT_OPTICAL, lb, np.ones(1), np.zeros(1, np.int64),
+                      np.array([3]), (np.pad(half, ((0, 1), (0, 0))),), np.array([0]))  # fmt: skip
+    rdet = _dets(lb - [d, 0, d, 0], Frame.CAM_RIGHT_OPTICAL, np.array([0]))
+    obs, _ = StereoDepth(CAL, DepthConfig()).process(img, right, left, rdet)
+    u = CAL.focal_px * obs.position_m[0, 0] / obs.position_m[0, 2] + CAL.cx1_px
+    print("fin point u from the given mask", u, "box centre", lb[0, [0, 2]].mean())
+    assert abs(u - (899 + 10)) < 0.5  # centroid of columns 899..919
+    assert obs.track_id.tolist() == [3]
+    assert abs(obs.position_m[0, 2] - CAL.focal_px * CAL.baseline_m / d) < 0.005
