@@ -191,3 +191,39 @@ def test_evaluate_reports_bad_input(rendered_cases, capsys, tmp_path):
     assert rc == 1 and "--mono-model" in capsys.readouterr().err
     rc = main(["evaluate", "--case", f"A={tmp_path / 'nope'}"])
     assert rc == 1 and "found nothing" in capsys.readouterr().err
+
+
+def test_evaluate_with_sam_masks_and_a_routes_config(rendered_cases, capsys, tmp_path):
+    from tests.perception.onnx_graphs import sam_decoder, sam_encoder
+
+    _, paths, _, _ = rendered_cases
+    enc = sam_encoder(tmp_path / "enc.onnx", 256)
+    dec = sam_decoder(tmp_path / "dec.onnx", 256, 300, 480)
+    cfg = tmp_path / "routes.yaml"
+    cfg.write_text(
+        "perception_routes:\n  feature:\n    matcher: sift\n  sam:\n    max_decoded_boxes: 30\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    argv = ["evaluate", "--case", f"A={paths['A']}", "--pipelines", "segment_depth,feature"]
+    argv += ["--config", str(cfg), "--max-frames", "3", "--out", str(out)]
+    argv += ["--sam-encoder", str(enc), "--sam-decoder", str(dec)]
+    rc = main(argv)
+    cap = capsys.readouterr()
+    print(cap.out, cap.err)
+    # The recordings are 960x600: a decoder fixed at 480x300 does not fit, and the error names
+    # the file and both shapes.
+    assert (
+        rc == 1 and "dec.onnx: masks: expected [1, M, 600, 960], found [1, 1, 300, 480]" in cap.err
+    )
+    dec = sam_decoder(tmp_path / "dec.onnx", 256, 600, 960)
+    rc = main(argv)
+    assert rc == 0, capsys.readouterr().err
+    s = json.loads((out / "summary.json").read_text())
+    g = s["ground_truth"]["segment_depth"]
+    print("with SAM masks:", g["match_rate"], g["median_abs_rel_error"])
+    assert g["match_rate"] > 0.6 and g["median_abs_rel_error"] < 0.05
+    cfg.write_text("perception_routes:\n  feature:\n    matchr: sift\n", encoding="utf-8")
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "routes.yaml: perception_routes.feature.matchr: expected one of the known keys" in err
