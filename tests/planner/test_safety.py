@@ -18,15 +18,16 @@ TOTALS: dict[str, int] = {}
 
 
 def _attack(seed: int):
-    """1-5 fish starting 3-7 m away, swimming at the vehicle's future track at 0.3-0.9 m/s."""
+    """1-5 fish starting 1.5-6 m away, swimming at the vehicle's track at 0.3-1.5 m/s (up to
+    3x the vehicle's top speed, so some cannot be escaped and the fallbacks must act)."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 6))
     start = np.array([0.0, 0.0, 6.0])
     ang = rng.uniform(-np.pi, np.pi, n)
-    r = rng.uniform(3.0, 7.0, n)
+    r = rng.uniform(1.5, 6.0, n)
     pos = start + np.stack([r * np.cos(ang), r * np.sin(ang), rng.uniform(-0.5, 0.5, n)], 1)
     aim = start + np.array([0.3 * rng.uniform(0, 8), 0.0, 0.0])  # where the vehicle will be
-    speed = rng.uniform(0.3, 0.9, n)
+    speed = rng.uniform(0.3, 1.5, n)
     vel = (aim - pos) / np.linalg.norm(aim - pos, axis=1, keepdims=True) * speed[:, None]
     bl = rng.uniform(0.35, 0.5, n)
     return start, pos, vel, bl
@@ -57,6 +58,7 @@ def test_fish_swimming_at_vehicle_never_planned_through(seed):
             assert res.command.reason == "mpc"
             continue
         assert res.command.reason in ("hold", "back_away")
+        TOTALS[res.command.reason] = TOTALS.get(res.command.reason, 0) + 1
         assert res.detail
         print(f"  tick {k}: {res.status.value} ({res.detail}) -> {res.command.reason}")
         fish_now = fish_at(res.times_s, res.times_s[0] - CFG.dt_s)
