@@ -1,9 +1,10 @@
 """``fishaware ros launch [--sim]``: the whole node graph in one process.
 
 All nodes share one ``MultiThreadedExecutor`` (each node's callbacks stay serialised, nodes run
-in parallel). SIGINT/SIGTERM shut the executor down, stop the vehicle through the link and
-close it. Without ``--sim`` the graph reads a recording (``--source``) or subscribes to camera
-topics published by someone else, and talks to the autopilot at ``--url``; with ``--sim`` it
+in parallel). One SIGINT/SIGTERM shuts the executor down, stops the vehicle through the link
+and closes it (the signals are taken synchronously by the main thread, see ``wait_for_stop``).
+Without ``--sim`` the graph reads a recording (``--source``) or subscribes to camera topics
+published by someone else, and talks to the autopilot at ``--url``; with ``--sim`` it
 starts the simulated ArduSub on a free loopback port and flies it.
 """
 
@@ -14,6 +15,7 @@ import importlib
 import signal
 import sys
 import threading
+import time
 from typing import Any
 
 from fishaware.config import ConfigError, from_mapping, load_yaml
@@ -120,8 +122,6 @@ def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
 
 
 def _connect(url: str) -> Any:
-    import time
-
     from bridge.mavlink.ardusub import ArduSubLink
 
     # Stamps on the ROS clock's timeline (system time), so odometry and images compare.
@@ -131,39 +131,107 @@ def _connect(url: str) -> Any:
     return link
 
 
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def wait_for_stop(duration_s: float | None, alive: Any, poll_s: float = 0.2) -> str:
+    """Wait for SIGINT/SIGTERM, the end of ``duration_s`` or ``alive()`` turning false.
+
+    The signals must be blocked in every thread (``pthread_sigmask`` before any thread starts);
+    they are then taken here synchronously with ``sigtimedwait``, so no signal handler runs and
+    nothing else can take them. A Python ``signal.signal`` handler is not enough: OSQP installs
+    its own SIGINT handler for the duration of each solve, and a Ctrl-C landing in a solve
+    would only interrupt that solve ("Solver interrupted").
+
+    Returns:
+        What ended the wait: the signal's name, ``"duration"`` or ``"executor died"``.
+    """
+    deadline = None if duration_s is None else time.monotonic() + duration_s
+    while True:
+        timeout_s = poll_s
+        if deadline is not None:
+            timeout_s = min(poll_s, deadline - time.monotonic())
+            if timeout_s <= 0:
+                return "duration"
+        info = signal.sigtimedwait(_STOP_SIGNALS, timeout_s)
+        if info is not None:
+            return signal.Signals(info.si_signo).name
+        if not alive():
+            return "executor died"
+
+
+def drain(executor: Any, timeout_s: float = 5.0) -> list[BaseException]:
+    """Wait until a stopped executor's callbacks have finished; returns the errors they raised.
+
+    rclpy Jazzy's ``Executor.shutdown`` does not wait for outstanding callbacks (it tests
+    ``_is_shutdown`` right after setting it) and destroys its guard condition while the spin
+    loop may still be using it; a ``MultiThreadedExecutor`` may also hold handlers queued in
+    its thread pool. Shutting down or destroying nodes under them makes each fail with "cannot
+    use Destroyable because destruction was requested". So the launcher ends its own spin loop,
+    then waits here for the pool (``wait=True``), fetching each handler's exception, and only
+    then shuts the executor down and destroys the nodes.
+    """
+    pool = getattr(executor, "_executor", None)
+    if pool is not None:
+        done = threading.Event()
+        waiter = threading.Thread(target=lambda: (pool.shutdown(wait=True), done.set()))
+        waiter.start()
+        done.wait(timeout_s)
+    errors: list[BaseException] = []
+    for task in list(getattr(executor, "_futures", [])):
+        if task.done():
+            exc = task.exception()
+            if exc is not None:
+                errors.append(exc)
+    return errors
+
+
 def run(args: argparse.Namespace) -> int:
-    """Start the graph and spin until Ctrl-C/SIGTERM (or ``--duration``)."""
+    """Start the graph and spin until one Ctrl-C/SIGTERM (or ``--duration``).
+
+    Returns 0 on a requested stop, 1 when the executor died (a callback raised), 2 on bad
+    configuration or start-up failure.
+    """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import MultiThreadedExecutor
 
+    # Block the stop signals before rclpy, DDS, the executor or the simulator start threads:
+    # every thread inherits the mask, and only ``wait_for_stop`` takes them.
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
     rclpy.init(args=None, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    stop = threading.Event()
-
-    def _signal(signum: int, _frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, _signal)
-    signal.signal(signal.SIGTERM, _signal)
     graph: list[Any] = []
     closers: list[Any] = []
+    code = 0
     try:
         graph, closers = build_nodes(args)
         executor = MultiThreadedExecutor(num_threads=max(2, len(graph)))
         for node in graph:
             executor.add_node(node)
-        spin = threading.Thread(target=executor.spin, daemon=True)
+        stop = threading.Event()
+
+        def _spin() -> None:  # executor.spin(), but ended by ``stop`` (see ``drain``)
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=0.1)
+
+        spin = threading.Thread(target=_spin, name="ros-executor", daemon=True)
         spin.start()
         names = ", ".join(n.get_name() for n in graph)
         print(f"fishaware ros: running {names}; Ctrl-C stops", flush=True)
-        stop.wait(args.duration)
-        executor.shutdown(timeout_sec=2.0)
+        why = wait_for_stop(args.duration, spin.is_alive)
+        print(f"fishaware ros: stopping ({why})", flush=True)
+        if why == "executor died":
+            code = 1
+        stop.set()
+        spin.join(timeout=5.0)
+        for exc in drain(executor):
+            print(f"fishaware ros: a callback failed: {exc!r}", file=sys.stderr)
+            code = 1
+        executor.shutdown(timeout_sec=5.0)
     except (ConfigError, ValueError, RuntimeError, FileNotFoundError) as exc:
         print(f"fishaware ros: {exc}", file=sys.stderr)
-        return 2
-    except ExternalShutdownException:
-        pass
+        code = 2
     finally:
-        for c in closers:
+        for c in closers:  # the link first: it stops the vehicle, then closes
             for method in ("stop", "close"):
                 fn = getattr(c, method, None)
                 if fn is not None:
@@ -173,7 +241,9 @@ def run(args: argparse.Namespace) -> int:
                         print(f"fishaware ros: closing {c!r}: {exc}", file=sys.stderr)
         for node in graph:
             node.destroy_node()
-        if rclpy.ok():
+        if rclpy.ok():  # type: ignore[attr-defined]
             rclpy.shutdown()
-    print("fishaware ros: stopped", flush=True)
-    return 0
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+    if code == 0:
+        print("fishaware ros: stopped", flush=True)
+    return code

@@ -1,51 +1,33 @@
 """The node graph in a separate process, driven over DDS by a test client (real rclpy)."""
 
-import os
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
-from tests.ros.graph_helpers import HEIGHT_PX, WIDTH_PX, stereo_pair
+from tests.ros.graph_helpers import (
+    HEIGHT_PX,
+    WIDTH_PX,
+    small_config,
+    start_launch,
+    stereo_pair,
+    stop_launch,
+)
 
 pytestmark = pytest.mark.ros
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _env():
-    env = {k: v for k, v in os.environ.items() if k != "_ROS_WHEELS_BOOTSTRAP_COMPLETE"}
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONPATH"] = str(ROOT)
-    return env
 
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    cfg = tmp_path_factory.mktemp("ros") / "cfg.yaml"
-    base = yaml.safe_load((ROOT / "fishaware/config/default.yaml").read_text())
-    base["rig"].update(image_width_px=WIDTH_PX, image_height_px=HEIGHT_PX)
-    base.pop("perception", None)
-    cfg.write_text(yaml.safe_dump(base))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "fishaware.cli", "ros", "launch", "--sim", "--config", str(cfg),
-         "--detector", "tests.ros.graph_helpers:BlobDetector", "--duration", "90"],
-        cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    cfg = small_config(tmp_path_factory.mktemp("ros") / "cfg.yaml")
+    proc = start_launch(
+        "--sim", "--config", str(cfg), "--detector", "tests.ros.graph_helpers:BlobDetector",
+        "--duration", "90",
     )  # fmt: skip
     yield proc
-    proc.send_signal(2)  # SIGINT: the launcher must stop cleanly
-    try:
-        out, _ = proc.communicate(timeout=8)
-    except subprocess.TimeoutExpired:
-        # OSQP swallows a SIGINT that lands during a solve ("Solver interrupted"); SIGTERM is
-        # the launcher's other clean-stop signal.
-        proc.send_signal(15)
-        out, _ = proc.communicate(timeout=20)
+    code, _took_s, out = stop_launch(proc)  # one SIGINT: the launcher must stop cleanly
     print(out[-3000:])
-    assert proc.returncode == 0, out[-3000:]
+    assert code == 0, out[-3000:]
     assert "fishaware ros: stopped" in out
 
 

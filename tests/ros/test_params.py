@@ -28,7 +28,7 @@ def graph(tmp_path_factory):
     yield proc
     code, _took_s, out = stop_launch(proc)
     print(out[-2000:])
-    assert code in (0, None), out[-3000:]  # None: a SIGINT lost in an OSQP solve (next commit)
+    assert code == 0, out[-3000:]
 
 
 class _Client:
