@@ -160,3 +160,62 @@ planner:
   osqp_eps_rel: 0.0003  # OSQP relative tolerance
   osqp_max_iter: 4000  # OSQP iteration limit
   osqp_polish: true  # OSQP solution polishing (exact active set)
+
+# The feature-matching, monocular and SAM-class perception routes (docs/perception_routes.md).
+perception_routes:
+  feature:
+    matcher: orb  # orb | sift (OpenCV, no weights) | onnx
+    model_path: ""  # learned matcher ONNX file (matcher: onnx)
+    disparity: median_inliers  # median_inliers | box_centre_offset (the paper's)
+    point: mask_centroid  # the fin's image point: mask centroid or box centre
+    max_features: 150  # most keypoints per box (and per strip x 3)
+    max_refined: 40  # most matches per fin refined to sub-pixel (best first)
+    context_px: 12  # context around the box given to the matcher, px
+    ratio_test: 0.85  # best / second-best descriptor distance limit
+    min_match_score: 0.1  # learned matcher: lowest match score kept
+    row_tolerance_px: 1.5  # largest row offset of a match, px (rectified)
+    mad_cut: 3.0  # inliers within this many robust sigmas of the median
+    min_mad_px: 0.3  # floor of the robust sigma in the MAD cut, px
+    min_inliers: 3  # fins with fewer inlier matches are dropped
+    subpixel: true  # refine each match's disparity by NCC along the row
+    subpixel_patch_px: 9  # NCC patch size of the sub-pixel refinement, px
+    sigma_match_px: 0.35  # floor of one match's disparity std, px
+    sigma_floor_px: 0.08  # disparity std that averaging cannot remove
+    sigma_pixel_px: 0.5  # std of the fin point's u and v, px
+    fin_height_bl: 0.2  # caudal-fin span as a fraction of body length
+    body_length_rel_sigma: 0.2  # relative std of the fin-based length
+    threads: 2  # onnxruntime intra-op threads (matcher: onnx)
+    # stereo: the working range and association (defaults: the perception section's)
+  mono:
+    model_path: ""  # monocular depth ONNX file
+    output: inverse  # inverse (relative disparity) or depth (metric)
+    metric_without_fit: false  # depth output: raw metres until the fit has pairs
+    input_width_px: 518  # model input width when dynamic, px
+    input_height_px: 518  # model input height when dynamic, px
+    normalise: imagenet  # RGB/255 then ImageNet mean/std (DepthAnything), or RGB/255 only
+    read: mask  # median over the fin mask or inner box
+    inner_box_frac: 0.6  # box read: central fraction of the box used
+    fit_window_s: 20.0  # stereo pairs older than this are forgotten, s
+    fit_min_pairs: 6  # pairs needed before the fit is used
+    fit_max_pairs: 2000  # most pairs kept (oldest dropped)
+    huber_rel: 0.05  # Huber threshold of the fit, relative depth
+    sigma_rel_floor: 0.03  # floor of the relative depth sigma
+    sigma_rel_unfitted: 0.3  # relative depth sigma of raw metric output
+    sigma_pixel_px: 0.5  # std of the fin point's u and v, px
+    fin_height_bl: 0.2  # caudal-fin span as a fraction of body length
+    body_length_rel_sigma: 0.25  # relative std of the fin-based length
+    range_min_m: 0.2  # depths below this are rejected, m
+    range_max_m: 15.0  # depths above this are rejected, m
+    threads: 2  # onnxruntime intra-op threads
+  sam:
+    encoder_path: ""  # image encoder ONNX file
+    decoder_path: ""  # prompt decoder ONNX file
+    schedule: async  # encoder on a background thread, or inline every n-th frame
+    every_n_frames: 10  # every_n: encode one frame in this many
+    max_embedding_age_s: 1.5  # older embeddings are not used, s
+    max_image_change: 12.0  # embedding reused only while the whole image changed less (mean DN)
+    max_box_change: 6.0  # a box is decoded only while its region changed less (mean DN)
+    max_decoded_boxes: 4  # most boxes decoded per frame (largest first); the rest in-box segmented
+    mask_threshold: 0.0  # mask logit threshold
+    fallback: classical  # masks without a valid embedding: in-box segmentation, or empty
+    threads: 2  # onnxruntime intra-op threads

@@ -227,3 +227,14 @@ def test_evaluate_with_sam_masks_and_a_routes_config(rendered_cases, capsys, tmp
     assert main(argv) == 1
     err = capsys.readouterr().err
     assert "routes.yaml: perception_routes.feature.matchr: expected one of the known keys" in err
+
+
+def test_default_yaml_routes_section_is_the_dataclass_default():
+    from pathlib import Path
+
+    from fishaware.config import load
+    from perception.routes import RoutesConfig
+
+    root = Path(__file__).resolve().parents[2]
+    got = load(RoutesConfig, root / "fishaware/config/default.yaml", "perception_routes")
+    assert got == RoutesConfig()
