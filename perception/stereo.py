@@ -130,7 +130,7 @@ def associate(
     """Match left and right detections along epipolar rows (Hungarian, gated).
 
     Appearance enters the cost only when both images are given (the observation-model path
-    has none and uses geometry alone).
+    has none and uses geometry alone), and only for boxes that have a choice of partner.
     """
     if left.camera != Frame.CAM_LEFT_OPTICAL or right.camera != Frame.CAM_RIGHT_OPTICAL:
         raise ValueError(
@@ -145,9 +145,14 @@ def associate(
         )
     cost = pair_costs(calib, bl, br, cfg)
     if left_image is not None and right_image is not None:
+        # Appearance only where there is a choice: a row with several feasible columns, or
+        # whose feasible column is feasible for other rows too. A pair that is the only option
+        # of both its boxes is decided by geometry and the gate alone.
         feasible = cost < _INFEASIBLE
-        rows = np.flatnonzero(feasible.any(axis=1))
-        cols = np.flatnonzero(feasible.any(axis=0))
+        shared_col = feasible.sum(axis=0) > 1
+        ambiguous = (feasible.sum(axis=1) > 1) | (feasible & shared_col[None, :]).any(axis=1)
+        rows = np.flatnonzero(ambiguous)
+        cols = np.flatnonzero(feasible[rows].any(axis=0))
         dl = _descriptors(calib, left_image, bl[rows], Frame.CAM_LEFT_OPTICAL)
         dr = _descriptors(calib, right_image, br[cols], Frame.CAM_RIGHT_OPTICAL)
         ncc = dl @ dr.T
