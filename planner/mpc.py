@@ -27,7 +27,7 @@ from planner.fish import check_forecast, select_fish, speed_scale, standoff_m
 from planner.linearise import fish_normals, net_normals, travel_directions
 from planner.model import NU, NX, pack_theta, planning_model
 from planner.problem import MPCProblem
-from planner.qp import MPCQP
+from planner.qp import MPCQP, QPSolution
 
 #: Fish-slot buckets: the QP for k fish uses the smallest bucket >= k (each built once, lazily).
 SLOT_BUCKETS = (0, 2, 4, 6, 8, 12, 16, 24, 32, 40, 50, 64, 96, 128, 192, 256, 384, 500)
@@ -211,46 +211,13 @@ class Planner:
             over = cfg.time_budget_s > 0 and time.perf_counter() - t_start > cfg.time_budget_s
             if converged or over or iters >= cfg.max_scp_iterations:
                 break
-        elapsed = time.perf_counter() - t_start
-        if not sol.solved:
-            status = (
-                PlanStatus.INFEASIBLE
-                if "infeasible" in sol.status and "dual" not in sol.status
-                else PlanStatus.OVER_BUDGET
-                if "time limit" in sol.status
-                else PlanStatus.NOT_CONVERGED
-            )
-            return self._fallback(
-                status,
-                f"OSQP: {sol.status}",
-                state,
-                fish,
-                d_hard,
-                times,
-                now_s,
-                t_start,
-                iters,
-                sol.status,
-            )
-        if cfg.time_budget_s > 0 and elapsed > cfg.time_budget_s:
-            return self._fallback(
-                PlanStatus.OVER_BUDGET,
-                f"solve took {elapsed * 1e3:.1f} ms, budget {cfg.time_budget_s * 1e3:.1f} ms",
-                state,
-                fish,
-                d_hard,
-                times,
-                now_s,
-                t_start,
-                iters,
-                sol.status,
-            )
         path = sol.X[:, :4]
         min_bl, margin = _clearance(path, fish, d_hard, self.r_vehicle_m)
-        if margin < -cfg.verify_tolerance_m:
+        failure = _failure(sol, time.perf_counter() - t_start, margin, cfg)
+        if failure is not None:
             return self._fallback(
-                PlanStatus.UNSAFE_PLAN,
-                f"plan crosses a hard minimum by {-margin * 100:.1f} cm",
+                failure[0],
+                failure[1],
                 state,
                 fish,
                 d_hard,
@@ -348,6 +315,30 @@ class Planner:
             0.0,
             detail,
         )
+
+
+def _failure(
+    sol: QPSolution, elapsed_s: float, hard_margin_m: float, cfg: PlannerConfig
+) -> tuple[PlanStatus, str] | None:
+    """Why this tick's plan may not be sent, or None when it may."""
+    if not sol.solved:
+        if "infeasible" in sol.status and "dual" not in sol.status:
+            return PlanStatus.INFEASIBLE, f"OSQP: {sol.status}"
+        if "time limit" in sol.status:
+            return PlanStatus.OVER_BUDGET, f"OSQP: {sol.status}"
+        return PlanStatus.NOT_CONVERGED, f"OSQP: {sol.status}"
+    if cfg.time_budget_s > 0 and elapsed_s > cfg.time_budget_s:
+        budget_ms = cfg.time_budget_s * 1e3
+        return (
+            PlanStatus.OVER_BUDGET,
+            f"solve took {elapsed_s * 1e3:.1f} ms, budget {budget_ms:.1f} ms",
+        )
+    if hard_margin_m < -cfg.verify_tolerance_m:
+        return (
+            PlanStatus.UNSAFE_PLAN,
+            f"plan crosses a hard minimum by {-hard_margin_m * 100:.1f} cm",
+        )
+    return None
 
 
 def _state_ok(state: VehicleState) -> bool:
