@@ -12,7 +12,7 @@ replaced by ``planner.fallback.safe_command``; the result always says which stat
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
@@ -88,7 +88,6 @@ class PlanResult:
     qp_iterations: int = 0
     max_soft_violation_m: float = 0.0
     detail: str = ""
-    extras: dict[str, float] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
