@@ -48,6 +48,8 @@ from sim_tests.render import (
     to_record,
 )
 
+IDLE_FULL_REMAP_MS = 26.0
+
 
 def timed(fn: Callable[[], object], repeats: int) -> float:
     """Median wall time of ``fn`` in ms."""
@@ -152,6 +154,14 @@ def main() -> int:
     print("\nRectification, distorted rig, ms:")
     print(f"  remap two full 1920x1200 frames                      {full:8.2f}")
     print(f"  30 points + 30 boxes + 30 box patches (one view)      {timed(roi, 5):8.2f}")
+    # DESIGN.md measured ~26 ms for this remap on an idle machine: the ratio says how loaded
+    # the shared cores are now, so the totals can be read as idle-machine estimates.
+    load = full / IDLE_FULL_REMAP_MS
+    print(
+        f"\nLoad factor (full remap / {IDLE_FULL_REMAP_MS:.0f} ms idle) {load:.1f}, idle estimates:"
+    )
+    print(f"  {'total except detector, SegmentDepth':52s} {rest_seg / load:8.2f}")
+    print(f"  {'total except detector, BBoxDepth':52s} {rest_box / load:8.2f}")
 
     print("\nYOLOv8n-sized detector (random weights), 2 threads, per stereo frame:")
     head = ("input", "infer ms/img", "detector Hz", "pipeline Hz", "ratio", "row-search Hz")
