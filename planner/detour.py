@@ -36,27 +36,30 @@ def shape_reference(
     """
     out = np.array(ref_m, dtype=float, copy=True)
     p0 = np.asarray(position_m, dtype=float)
-    for i in range(len(fish_m)):
+    t = np.asarray(travel, dtype=float)
+    moving = np.einsum("kj,kj->k", t, t) > 0.25
+    perp = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    for i in range(len(fish_m)):  # sequentially: a point pushed out of one fish may enter the next
         f = fish_m[i]
-        dz = out[:, 2] - f[:, 2]
-        r_h2 = d_soft_m[i] ** 2 - dz**2
+        r_h2 = d_soft_m[i] ** 2 - (out[:, 2] - f[:, 2]) ** 2
         rel = out[:, :2] - f[:, :2]
         inside = (r_h2 > 0) & (np.einsum("kj,kj->k", rel, rel) < r_h2)
         if not np.any(inside):
             continue
         r_h = np.sqrt(np.maximum(r_h2, 0.0))
-        for k in np.flatnonzero(inside):
-            t = travel[k]
-            if t @ t > 0.25:
-                perp = np.array([-t[1], t[0]])
-                side_ref = (p0[:2] - f[k, :2]) @ perp
-                sign = -1.0 if side_ref < -1e-9 else 1.0
-                along = rel[k] @ t
-                lateral = np.sqrt(max(r_h[k] ** 2 - along**2, 0.0))
-                out[k, :2] = f[k, :2] + along * t + sign * lateral * perp
-            else:
-                direction = rel[k] if rel[k] @ rel[k] > 1e-12 else p0[:2] - f[k, :2]
-                norm = float(np.linalg.norm(direction))
-                unit = direction / norm if norm > 1e-9 else np.array([1.0, 0.0])
-                out[k, :2] = f[k, :2] + r_h[k] * unit
+        side = np.einsum("kj,kj->k", p0[None, :2] - f[:, :2], perp)
+        sign = np.where(side < -1e-9, -1.0, 1.0)
+        along = np.einsum("kj,kj->k", rel, t)
+        lateral = np.sqrt(np.maximum(r_h**2 - along**2, 0.0))
+        sideways = f[:, :2] + along[:, None] * t + (sign * lateral)[:, None] * perp
+        direction = np.where(
+            (np.einsum("kj,kj->k", rel, rel) > 1e-12)[:, None], rel, p0[None, :2] - f[:, :2]
+        )
+        norm = np.linalg.norm(direction, axis=1)
+        unit = np.where(
+            (norm > 1e-9)[:, None], direction / np.maximum(norm, 1e-12)[:, None], [1.0, 0.0]
+        )
+        radial = f[:, :2] + r_h[:, None] * unit
+        new_xy = np.where(moving[:, None], sideways, radial)
+        out[inside, :2] = new_xy[inside]
     return out

@@ -163,12 +163,13 @@ class Planner:
         cfg = self.cfg
         times = self.horizon_times(now_s)
         fish_err = check_forecast(fish, times)
-        good_fish = fish if fish_err is None else None
-        d_soft, d_hard = standoff_m(fish, cfg, self.r_vehicle_m) if good_fish else (None, None)
         problem = fish_err or _reference_problem(reference, times) or _state_problem(state)
         if problem is not None:
+            # fish that passed their checks still steer the fallback (back away from them)
+            good = fish if fish_err is None else None
+            hard = standoff_m(fish, cfg, self.r_vehicle_m)[1] if good is not None else None
             return self._fallback(
-                PlanStatus.INVALID_INPUT, problem, state, good_fish, d_hard, times, now_s, t_start
+                PlanStatus.INVALID_INPUT, problem, state, good, hard, times, now_s, t_start
             )
         d_soft, d_hard = standoff_m(fish, cfg, self.r_vehicle_m)
         x0 = np.concatenate(
