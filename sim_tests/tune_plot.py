@@ -1,0 +1,91 @@
+"""Trade-off plots of a sweep: task time against fish disturbance, Pareto front marked."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from sim_tests.tune_results import SummaryRow
+
+_PANELS = (
+    ("startle_events_mean", "startle events (mean per run)", 1.0),
+    ("time_below_standoff_fraction_mean", "time below standoff (%)", 100.0),
+    ("min_clearance_body_lengths_min", "min clearance (BL, worst run)", 1.0),
+)
+_REFERENCE_MARKERS = {"open_loop": ("X", "open loop (fish-unaware)"),
+                      "closed_loop_unaware": ("P", "closed loop, fish-unaware")}  # fmt: skip
+
+
+def _short(params: dict[str, object]) -> str:
+    abbrev = {
+        "standoff_body_lengths": "k_BL",
+        "hard_min_body_lengths": "min",
+        "max_speed_horizontal_m_s": "v",
+        "slowdown_flee_gain": "flee",
+    }
+    return " ".join(f"{abbrev.get(k, k)}={v}" for k, v in params.items())
+
+
+def plot_tradeoff(
+    path: Path,
+    summary: Sequence[SummaryRow],
+    scope: str,
+    title: str,
+    hard_min_body_lengths: float | None = None,
+) -> None:
+    """One PNG: task time (x) against startle events, time below standoff and min clearance.
+
+    Parameter sets on the scope's Pareto front are red and labelled ``#n``; the others grey;
+    reference loops black with their own markers. An estimated task time (budget ran out) is
+    drawn hollow.
+
+    Args:
+        path: output PNG.
+        summary: ``summarise`` output.
+        scope: which scope to draw (a scenario name or ``"all"``).
+        title: figure title.
+        hard_min_body_lengths: draws a dashed line at this clearance (None: none).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [s for s in summary if s.scope == scope]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
+    seen: set[str] = set()
+    for ax, (col, label, scale) in zip(axes, _PANELS, strict=True):
+        for s in rows:
+            x = s.values["task_time_s_mean"]
+            y = s.values[col] * scale
+            if not (math.isfinite(x) and math.isfinite(y)):
+                continue
+            hollow = s.values["task_time_estimated_fraction"] > 0
+            if s.loop in _REFERENCE_MARKERS:
+                marker, name = _REFERENCE_MARKERS[s.loop]
+                colour, size = "black", 90
+            elif s.pareto:
+                marker, name, colour, size = "o", "Pareto front", "tab:red", 60
+            else:
+                marker, name, colour, size = "o", "dominated", "0.6", 40
+            ax.scatter(
+                [x], [y], marker=marker, s=size,
+                facecolors="none" if hollow and marker == "o" else colour,
+                edgecolors=colour, label=None if name in seen else name, zorder=3,
+            )  # fmt: skip
+            seen.add(name)
+            if s.pareto or s.loop in _REFERENCE_MARKERS:
+                ax.annotate(f"#{s.n}", (x, y), textcoords="offset points", xytext=(5, 4),
+                            fontsize=8)  # fmt: skip
+        if col == "min_clearance_body_lengths_min" and hard_min_body_lengths is not None:
+            ax.axhline(hard_min_body_lengths, ls="--", c="tab:orange", lw=1, label="hard minimum")
+        ax.set_xlabel("task time (s; hollow: extrapolated, budget ran out)")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, loc="best")
+    front = [s for s in rows if s.pareto and s.loop not in _REFERENCE_MARKERS]
+    legend = "; ".join(f"#{s.n}: {_short(s.params)}" for s in front[:8])
+    fig.suptitle(f"{title}\nPareto: {legend}" if legend else title, fontsize=10)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
