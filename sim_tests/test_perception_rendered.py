@@ -240,3 +240,37 @@ def test_pipeline_on_a_distorted_misaligned_rig():
     )
     assert seg.match_ratio >= 0.97 and seg.wrong_rate <= 0.01
     assert max(errs) <= 0.02
+
+
+def test_false_positives_and_misses_rarely_make_wrong_pairs():
+    """A detector's noise: 10 % of fins missed per image, 3 clutter boxes per image."""
+    from fishaware.types import Detections
+
+    def noisy(d: Detections, rng: np.random.Generator, clutter_id: int) -> Detections:
+        d = d.select(rng.random(len(d)) > 0.1)
+        h = rng.uniform(8, 60, 3)
+        w = h * rng.uniform(0.3, 1.0, 3)
+        x = rng.uniform(0, CAL.image_width_px - w)
+        y = rng.uniform(0, CAL.image_height_px - h)
+        boxes = np.vstack([d.xyxy_px, np.column_stack([x, y, x + w, y + h])])
+        n = len(boxes)
+        assert d.gt_fish_id is not None
+        ids = np.r_[d.gt_fish_id, np.full(3, clutter_id)]  # clutter never pairs "right"
+        return Detections(d.stamp_s, d.camera, boxes, np.ones(n), np.zeros(n, np.int64),
+                          -np.ones(n, np.int64), None, ids)  # fmt: skip
+
+    T = camera_pose_looking_north()
+    pairs = wrong = 0
+    for seed in range(400, 408):
+        rng = np.random.default_rng(seed)
+        r = render_stereo(CAL, T, *random_scene(CAL, T, rng, 30), WaterOptics.clear(), rng)
+        det = GroundTruthDetector([to_record(r, 8, 0.3)], 0.03, seed)
+        left = noisy(det.detect(r.frame.left, 0.0, Frame.CAM_LEFT_OPTICAL), rng, -10)
+        right = noisy(det.detect(r.frame.right, 0.0, Frame.CAM_RIGHT_OPTICAL), rng, -20)
+        _, m = StereoDepth(CAL, DepthConfig()).process(r.frame.left, r.frame.right, left, right)
+        assert left.gt_fish_id is not None and right.gt_fish_id is not None
+        pairs += len(m)
+        wrong += int((left.gt_fish_id[m.left_index] != right.gt_fish_id[m.right_index]).sum())
+    print(f"with misses and clutter: {wrong} wrong of {pairs} pairs = {100 * wrong / pairs:.2f}%")
+    assert pairs >= 150
+    assert wrong / pairs <= 0.02
