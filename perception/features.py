@@ -275,28 +275,47 @@ class ClassicalMatcher:
         kr, dr = self._right.detectAndCompute(right, None)
         if dr is None or len(kr) == 0:
             return PatchMatches.empty()
-        pl = np.array([k.pt for k in kl], dtype=np.float64)
-        pr = np.array([k.pt for k in kr], dtype=np.float64)
-        disp = pl[:, None, 0] - (pr[None, :, 0] + x_offset_px)
-        dy = np.abs(pl[:, None, 1] - pr[None, :, 1])
-        feasible = (dy <= row_tolerance_px + 0.5) & (disp >= d_lo_px) & (disp <= d_hi_px)
-        ia, ib = np.nonzero(feasible)
+        pl = np.asarray(cv2.KeyPoint.convert(kl), dtype=np.float64).reshape(-1, 2)
+        pr = np.asarray(cv2.KeyPoint.convert(kr), dtype=np.float64).reshape(-1, 2)
+        # Feasible pairs only (same row, disparity in the window): a few per cent of all pairs.
+        order = np.argsort(pr[:, 1], kind="stable")
+        pr_y = pr[order, 1]
+        lo = np.searchsorted(pr_y, pl[:, 1] - row_tolerance_px - 0.5, side="left")
+        hi = np.searchsorted(pr_y, pl[:, 1] + row_tolerance_px + 0.5, side="right")
+        counts = hi - lo
+        ia = np.repeat(np.arange(len(pl)), counts)
         if len(ia) == 0:
             return PatchMatches.empty()
-        # Only feasible pairs are compared (the row constraint leaves a few per cent of them).
-        dist = np.full(feasible.shape, np.inf)
-        dist[ia, ib] = _pair_distances(dl, dr, ia, ib, self._binary)
-        best = np.argmin(dist, axis=1)
-        rows = np.arange(len(pl))
-        d1 = dist[rows, best]
-        dist2 = dist.copy()
-        dist2[rows, best] = np.inf
-        d2 = dist2.min(axis=1)
-        mutual = np.argmin(dist, axis=0)[best] == rows
-        ok = np.isfinite(d1) & mutual & ((d1 <= self.ratio_test * d2) | ~np.isfinite(d2))
-        idx = np.flatnonzero(ok)
-        score = 1.0 - np.clip(d1[idx] / self._max_dist, 0.0, 1.0)
-        return PatchMatches(pl[idx], pr[best[idx]], score)
+        starts = np.repeat(lo - np.cumsum(counts) + counts, counts)
+        ib = order[starts + np.arange(len(ia))]
+        disp = pl[ia, 0] - (pr[ib, 0] + x_offset_px)
+        keep = (disp >= d_lo_px) & (disp <= d_hi_px)
+        ia, ib = ia[keep], ib[keep]
+        if len(ia) == 0:
+            return PatchMatches.empty()
+        dist = _pair_distances(dl, dr, ia, ib, self._binary)
+        # Best and second-best feasible partner of each left keypoint, best of each right one.
+        by_left = np.lexsort((dist, ia))
+        first = np.ones(len(by_left), dtype=bool)
+        first[1:] = ia[by_left][1:] != ia[by_left][:-1]
+        best = by_left[first]  # pair index of each left keypoint's best partner
+        nxt = np.flatnonzero(first) + 1
+        has2 = np.zeros(len(best), dtype=bool)
+        ok2 = nxt < len(by_left)
+        has2[ok2] = ~first[nxt[ok2]]
+        d2 = np.full(len(best), np.inf)
+        d2[has2] = dist[by_left[nxt[has2]]]
+        by_right = np.lexsort((dist, ib))
+        rfirst = np.ones(len(by_right), dtype=bool)
+        rfirst[1:] = ib[by_right][1:] != ib[by_right][:-1]
+        best_of_right = np.full(len(pr), -1)
+        best_of_right[ib[by_right[rfirst]]] = ia[by_right[rfirst]]
+        mutual = best_of_right[ib[best]] == ia[best]
+        d1 = dist[best]
+        good = mutual & ((d1 <= self.ratio_test * d2) | ~np.isfinite(d2))
+        sel = best[good]
+        score = 1.0 - np.clip(dist[sel] / self._max_dist, 0.0, 1.0)
+        return PatchMatches(pl[ia[sel]], pr[ib[sel]], score)
 
 
 def make_matcher(cfg: FeatureConfig) -> FeatureMatcher:
@@ -324,34 +343,48 @@ def refine_matches(
     A ``patch_px`` square around each left keypoint (rounded) is correlated (NCC) with the right
     strip along the same row, at integer shifts within ``radius_px`` of the match; a parabola
     through the peak and its neighbours gives the sub-pixel position. Failures (flat patch,
-    peak on the border, patch off the image) keep the matcher's x.
+    peak on the border, patch off the image) keep the matcher's x. All matches at once.
     """
     h = patch_px // 2
     out = right_px[:, 0].copy()
     ok = np.zeros(len(left_px), dtype=bool)
+    if len(left_px) == 0:
+        return out, ok
     Hl, Wl = left.shape
     Hr, Wr = right.shape
-    for k in range(len(left_px)):
-        xl, yl = round(left_px[k, 0]), round(left_px[k, 1])
-        xr, yr = round(right_px[k, 0]), yl  # rectified: the partner lies on the same row
-        if not (h <= xl < Wl - h and h <= yl < Hl - h):
-            continue
-        x0, x1 = xr - h - radius_px - 1, xr + h + radius_px + 2
-        if x0 < 0 or x1 > Wr or yr - h < 0 or yr + h + 1 > Hr:
-            continue
-        tmpl = left[yl - h : yl + h + 1, xl - h : xl + h + 1]
-        if float(tmpl.std()) < 2.0:
-            continue
-        strip = right[yr - h : yr + h + 1, x0:x1]
-        s = cv2.matchTemplate(strip, tmpl, cv2.TM_CCOEFF_NORMED)[0]
-        j = int(np.argmax(s))
-        if j == 0 or j == len(s) - 1:
-            continue
-        den = s[j - 1] - 2.0 * s[j] + s[j + 1]
-        delta = 0.5 * (s[j - 1] - s[j + 1]) / den if den < 0 else 0.0
-        # Template column j centres at x0 + j + h; the left keypoint's fractional part carries.
-        out[k] = x0 + j + delta + h + (left_px[k, 0] - xl)
-        ok[k] = True
+    xl = np.rint(left_px[:, 0]).astype(np.int64)
+    yl = np.rint(left_px[:, 1]).astype(np.int64)
+    xr = np.rint(right_px[:, 0]).astype(np.int64)
+    x0 = xr - h - radius_px - 1  # first column of the right window
+    wwin = patch_px + 2 * radius_px + 2
+    inside = (xl >= h) & (xl < Wl - h) & (yl >= h) & (yl < Hl - h)
+    inside &= (x0 >= 0) & (x0 + wwin <= Wr) & (yl + h < Hr)
+    k = np.flatnonzero(inside)
+    if len(k) == 0:
+        return out, ok
+    off = np.arange(-h, h + 1)
+    rows = (yl[k, None] + off)[:, :, None]  # (k, p, 1)
+    tmpl = left[rows, (xl[k, None] + off)[:, None, :]].astype(np.float64)  # (k, p, p)
+    win = right[rows, (x0[k, None] + np.arange(wwin))[:, None, :]].astype(np.float64)
+    shifts = np.lib.stride_tricks.sliding_window_view(win, patch_px, axis=2)  # (k, p, S, p)
+    t = tmpl - tmpl.mean(axis=(1, 2), keepdims=True)
+    w = shifts - shifts.mean(axis=(1, 3), keepdims=True)
+    num = np.einsum("kij,kisj->ks", t, w)
+    den = np.sqrt((t * t).sum(axis=(1, 2))[:, None] * (w * w).sum(axis=(1, 3)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ncc = np.where(den > 0, num / den, -1.0)  # (k, S), S = 2 radius + 3
+    flat = tmpl.std(axis=(1, 2)) < 2.0
+    j = np.argmax(ncc, axis=1)
+    interior = (j > 0) & (j < ncc.shape[1] - 1) & ~flat
+    kk = np.flatnonzero(interior)
+    jj = j[kk]
+    s0, s1, s2 = ncc[kk, jj - 1], ncc[kk, jj], ncc[kk, jj + 1]
+    den2 = s0 - 2.0 * s1 + s2
+    delta = np.where(den2 < 0, 0.5 * (s0 - s2) / np.where(den2 < 0, den2, -1.0), 0.0)
+    m = k[kk]
+    # Window column jj centres at x0 + jj + h; the left keypoint's fractional part carries over.
+    out[m] = x0[m] + jj + delta + h + (left_px[m, 0] - xl[m])
+    ok[m] = True
     return out, ok
 
 

@@ -198,3 +198,26 @@ def test_wrong_matcher_model_is_reported(tmp_path):
         OnnxMatcher(tmp_path / "missing.onnx")
     with pytest.raises(ValueError, match="model_path"):
         FeatureConfig(matcher="onnx")
+
+
+def test_subpixel_refinement_recovers_a_fractional_shift():
+    import cv2
+
+    from perception.features import refine_matches
+
+    left, _ = _textured_pair(1)
+    true = 7.35
+    M = np.float32([[1, 0, -true], [0, 1, 0]])  # right(x) = left(x + true)
+    right = cv2.warpAffine(left, M, (left.shape[1], left.shape[0]), flags=cv2.INTER_CUBIC)
+    rng = np.random.default_rng(8)
+    pl = np.column_stack([rng.uniform(40, 400, 50), rng.uniform(20, 280, 50)])
+    pr = pl.copy()
+    pr[:, 0] -= np.round(true)  # the matcher's integer guess
+    xr, ok = refine_matches(left, right, pl, pr, 9)
+    d = pl[ok, 0] - xr[ok]
+    print(f"refined {ok.sum()}/50, disparity mean {d.mean():.3f} sd {d.std():.3f} (true {true})")
+    assert ok.sum() >= 45
+    assert abs(np.median(d) - true) < 0.1
+    flat = np.full_like(left, 128)
+    _, ok_flat = refine_matches(flat, flat, pl, pr, 9)
+    assert not ok_flat.any()  # flat patches keep the matcher's x
