@@ -23,11 +23,12 @@ are then best given relative to the start (station keeping, short transects).
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 
@@ -54,6 +55,27 @@ class ObservationSource(Protocol):
 
 
 @dataclass(frozen=True, slots=True)
+class VelocityLoopConfig:
+    """The autopilot's velocity loop as the runtime compensates for it (first order per axis).
+
+    ArduSub does not reach a velocity setpoint at once: horizontally it settles at a fraction
+    ``gain`` of the setpoint with time constant ``tau`` (SITL: ~65 % after 1 s, ~80 % after
+    12 s). The MPC plans the vehicle's velocity; the runtime sends the setpoint that makes a
+    first-order loop follow that plan: ``u = (v_measured + tau * a_planned) / gain``. Measure
+    ``tau`` and ``gain`` on the vehicle with ``fishaware preflight URL --motion-test``.
+    """
+
+    enabled: bool = spec(True, doc="compensate the setpoint for the velocity loop's lag")
+    tau_horizontal_s: float = spec(0.7, 0.0, 10.0, "horizontal velocity time constant, s")
+    tau_vertical_s: float = spec(0.3, 0.0, 10.0, "vertical velocity time constant, s")
+    tau_yaw_s: float = spec(0.25, 0.0, 10.0, "yaw rate time constant, s")
+    gain_horizontal: float = spec(0.85, 0.2, 1.0, "achieved / commanded horizontal speed")
+    gain_vertical: float = spec(1.0, 0.2, 1.0, "achieved / commanded vertical speed")
+    max_setpoint_horizontal_m_s: float = spec(0.8, 0.01, 5.0, "largest setpoint sent, m/s")
+    max_setpoint_vertical_m_s: float = spec(0.5, 0.01, 5.0, "largest vertical setpoint, m/s")
+
+
+@dataclass(frozen=True, slots=True)
 class RuntimeConfig:
     """Rates, watchdogs and dead reckoning of the runtime."""
 
@@ -63,6 +85,10 @@ class RuntimeConfig:
         0.85, 0.1, 1.0, "fraction of commanded horizontal velocity assumed achieved (no DVL)"
     )
     record_fish_every_s: float = spec(0.2, 0.0, 10.0, "period of fish/markers in the MCAP, s")
+    plan_from: Literal["commanded", "measured"] = spec(
+        "measured", doc="MPC initial velocity: the measured one, or the last setpoint sent"
+    )
+    velocity_loop: VelocityLoopConfig = spec(VelocityLoopConfig(), doc="setpoint compensation")
     max_frame_wait_s: float = spec(
         0.5, 0.0, 5.0, "longest a frame waits for telemetry that brackets its stamp, s"
     )
@@ -194,6 +220,27 @@ class Runtime:
             state.heartbeat_stamp_s,
         )
 
+    def _planning_state(self, state: VehicleState) -> VehicleState:
+        """The state the MPC starts from: measured pose, and the velocity it last commanded.
+
+        The MPC plans velocity setpoints for the autopilot's own velocity loop. Starting each
+        plan from the measured velocity would fight that loop's lag (ArduSub reaches ~65 % of
+        a horizontal command after 1 s): every plan would restart from a lagging speed and the
+        acceleration limit would cap the next setpoint just above it. Starting from the last
+        setpoint keeps the setpoint trajectory smooth, while position feedback still closes
+        the loop on the measured pose. Without a recent command the measured velocity is used.
+        """
+        if self.cfg.plan_from != "commanded" or self._last_sent is None:
+            return state
+        cmd = self._last_sent
+        if cmd.frame == Frame.BODY_FRD:
+            v = state.pose.rotation @ cmd.velocity_m_s
+        else:
+            v = cmd.velocity_m_s
+        return dataclasses.replace(
+            state, velocity_m_s=np.asarray(v, dtype=float), yaw_rate_rad_s=cmd.yaw_rate_rad_s
+        )
+
     def _dr_velocity(self) -> FloatArray:
         if self._last_sent is None or self._last_sent.frame != Frame.WORLD_NED:
             return np.zeros(2)
@@ -256,13 +303,13 @@ class Runtime:
             scale = self.planner.speed_scale(state, forecast, now_s)
             reference = self.mission.reference(state.position_m, now_s, times, scale)
             progress, complete = reference.progress, reference.complete
-            plan = self.planner.solve(state, forecast, reference, now_s)
+            plan = self.planner.solve(self._planning_state(state), forecast, reference, now_s)
             if not plan.ok:
                 self.counters.planner_fallbacks += 1
         decision = self.supervisor.decide(
             now_s, state, self.last_observation_s, plan is None or plan.ok, complete
         )
-        sent = self._act(decision, plan, now_s)
+        sent = self._act(decision, plan, now_s, state)
         self._record(now_s, state, plan, sent, decision)
         return TickReport(
             now_s,
@@ -276,7 +323,28 @@ class Runtime:
             decision.reason,
         )
 
-    def _act(self, d: Decision, plan: PlanResult | None, now_s: float) -> VelocityCommand | None:
+    def _compensate(
+        self, cmd: VelocityCommand, plan: PlanResult, state: VehicleState
+    ) -> VelocityCommand:
+        """The setpoint that makes the lagging velocity loop follow the plan (see config)."""
+        c = self.cfg.velocity_loop
+        if not c.enabled or cmd.frame != Frame.WORLD_NED:
+            return cmd
+        a = plan.controls[0]
+        v = state.velocity_m_s
+        tau = np.array([c.tau_horizontal_s, c.tau_horizontal_s, c.tau_vertical_s])
+        gain = np.array([c.gain_horizontal, c.gain_horizontal, c.gain_vertical])
+        u = (v + tau * a[:3]) / gain
+        h = float(np.hypot(u[0], u[1]))
+        if h > c.max_setpoint_horizontal_m_s:
+            u[:2] *= c.max_setpoint_horizontal_m_s / h
+        u[2] = float(np.clip(u[2], -c.max_setpoint_vertical_m_s, c.max_setpoint_vertical_m_s))
+        r = state.yaw_rate_rad_s + c.tau_yaw_s * float(a[3])
+        return VelocityCommand(cmd.stamp_s, Frame.WORLD_NED, u, r, cmd.reason)
+
+    def _act(
+        self, d: Decision, plan: PlanResult | None, now_s: float, state: VehicleState | None
+    ) -> VelocityCommand | None:
         if d.send_stop_once:
             if self.link.stop():
                 self.counters.stops_sent += 1
@@ -287,6 +355,8 @@ class Runtime:
                 self._last_sent = None
             return None
         cmd = plan.command
+        if plan.ok and state is not None:
+            cmd = self._compensate(cmd, plan, state)
         if d.command_scale < 1.0:
             cmd = VelocityCommand(
                 now_s,

@@ -1,11 +1,22 @@
-"""``fishaware sim``: run a scenario and write metrics, a report and plots to a new run folder."""
+"""``fishaware sim``: run a scenario and write metrics, a report and plots to a new run folder.
+
+By default the scenario is flown in closed loop: the real runtime (perception from the
+observation model, the 3D fish tracker, the MPC) commands the simulated ArduSub over MAVLink on
+loopback, and the run folder gets the MCAP recording and the link's .tlog as well. ``--baseline``
+flies the same mission, same seed, through the same loop with the planner blind to the fish,
+and reports both side by side. ``--render`` runs the full image pipeline on rendered stereo
+images instead of the observation model. ``--open-loop`` flies the scenario's reference path
+with the simple path follower (no MAVLink, deterministic, fast).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 from fishaware.config import ConfigError
 from sim_tests.scenario import DEFAULT_SCENARIO, load_scenario, scenario_names
@@ -24,6 +35,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="runs", help="parent folder of the run folder")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--open-loop",
+        action="store_true",
+        help="fly the reference with the simple path follower (fish-unaware, no MAVLink)",
+    )
+    mode.add_argument(
+        "--render",
+        action="store_true",
+        help="closed loop with rendered stereo images through the full image pipeline (slow)",
+    )
+    parser.add_argument(
+        "--baseline",
+        action="store_true",
+        help="also fly the same mission fish-unaware through the same loop, report both",
+    )
+    parser.add_argument(
+        "--no-position",
+        action="store_true",
+        help="vehicle without DVL/USBL: ALT_HOLD + MANUAL_CONTROL path, dead reckoning",
+    )
+    parser.add_argument(
+        "--rate", type=float, default=5.0, help="closed loop: most sim seconds per wall second"
+    )
+    parser.add_argument("--config", default=None, help="component config YAML (default shipped)")
 
 
 def new_run_dir(parent: Path, scenario: str, seed: int, now: datetime) -> Path:
@@ -40,15 +76,61 @@ def new_run_dir(parent: Path, scenario: str, seed: int, now: datetime) -> Path:
     raise RuntimeError(f"could not create a new run folder under {parent}")
 
 
+def _summary(name: str, seed: int, m: dict[str, Any]) -> str:
+    clear = m["min_clearance_body_lengths"]
+    return (
+        f"{name} seed {seed} [{m['controller']}]: {m['duration_s']:.0f} s simulated at "
+        f"{m['sim_real_time_factor']:.1f}x real time; min clearance "
+        f"{'n/a' if clear is None else f'{clear:.2f}'} BL, below standoff "
+        f"{100 * m['time_below_standoff_fraction']:.1f} % of the time, "
+        f"{m['startle_events']} startle events, task progress {100 * m['task_progress']:.0f} %"
+    )
+
+
+def _closed(args: argparse.Namespace, cfg: Any, seed: int, duration: float, out: Path,
+            aware: bool, bar: Any) -> Any:  # fmt: skip
+    from bridge.settings import load_settings
+    from sim_tests.closed_loop import ClosedLoopConfig, run_closed_loop
+
+    comps = load_settings(args.config)
+    loop = ClosedLoopConfig(
+        rate=args.rate,
+        perception="render" if args.render else "observation_model",
+        position_estimate=not args.no_position,
+        fish_aware=aware,
+    )
+    last = [0.0]
+
+    def on_tick(r: Any) -> None:
+        bar.update(max(0.0, r.now_s - last[0]))
+        last[0] = r.now_s
+
+    return run_closed_loop(
+        cfg,
+        seed,
+        duration,
+        loop,
+        comps.planner,
+        comps.estimation.tracker,
+        comps.runtime,
+        out,
+        on_tick,
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the scenario; 0 on success, 2 on a configuration error."""
     from tqdm import tqdm
 
-    from sim_tests.report import write_run
+    from sim_tests.report import write_comparison, write_run
     from sim_tests.runner import run_scenario
 
     try:
         cfg = load_scenario(args.scenario)
+        if args.config is not None:
+            from bridge.settings import load_settings
+
+            load_settings(args.config)
     except ConfigError as exc:
         print(f"fishaware sim: {exc}", file=sys.stderr)
         return 2
@@ -61,23 +143,33 @@ def run(args: argparse.Namespace) -> int:
     seed = cfg.seed if args.seed is None else args.seed
     duration = cfg.duration_s if args.duration is None else args.duration
     out = new_run_dir(Path(args.out), cfg.name, seed, datetime.now())
-    with tqdm(
-        total=round(duration, 3),
-        unit="sim s",
-        desc=cfg.name,
-        disable=args.quiet,
-        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
-    ) as bar:
-        res = run_scenario(cfg, seed, duration, on_step=bar.update)
-    write_run(res, out, plots=not args.no_plots)
-    m = res.metrics
-    clear = m["min_clearance_body_lengths"]
-    print(
-        f"{cfg.name} seed {seed}: {m['duration_s']:.0f} s simulated at "
-        f"{m['sim_real_time_factor']:.1f}x real time; min clearance "
-        f"{'n/a' if clear is None else f'{clear:.2f}'} BL, below standoff "
-        f"{100 * m['time_below_standoff_fraction']:.0f} % of the time, "
-        f"{m['startle_events']} startle events, task progress {100 * m['task_progress']:.0f} %"
-    )
-    print(f"wrote {out}/ (metrics.json, report.md{'' if args.no_plots else ', plots'})")
+    runs: list[tuple[str, Path, Any]] = []
+    if args.open_loop:
+        if args.baseline:
+            print("fishaware sim: --open-loop is already fish-unaware; --baseline ignored")
+        variants = [("open_loop", False)]
+    else:
+        variants = [("fish_aware", True)] + ([("baseline", False)] if args.baseline else [])
+    for label, aware in variants:
+        sub = out if len(variants) == 1 else out / label
+        sub.mkdir(parents=True, exist_ok=True)
+        with tqdm(
+            total=round(duration, 3),
+            unit="sim s",
+            desc=f"{cfg.name} {label if len(variants) > 1 else ''}".strip(),
+            disable=args.quiet,
+            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
+        ) as bar:
+            if args.open_loop:
+                res = run_scenario(cfg, seed, duration, on_step=bar.update)
+            else:
+                res = _closed(args, cfg, seed, duration, sub, aware, bar)
+        write_run(res, sub, plots=not args.no_plots)
+        print(_summary(cfg.name, seed, res.metrics))
+        runs.append((label, sub, res))
+    if len(runs) > 1:
+        write_comparison([(label, res.metrics) for label, _, res in runs], out)
+        print(f"comparison: {out / 'comparison.md'}")
+    (out / "command.json").write_text(json.dumps(vars(args), indent=2) + "\n", encoding="utf-8")
+    print(f"wrote {out}/")
     return 0

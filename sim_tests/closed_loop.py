@@ -54,8 +54,10 @@ from sim_tests.autopilot.config import SimAutopilotConfig
 from sim_tests.autopilot.endpoint import SimAutopilot
 from sim_tests.autopilot.modes import SubMode
 from sim_tests.autopilot.server import bound_port, open_endpoint
+from sim_tests.fish_geometry import caudal_fin_centre
 from sim_tests.metrics import MetricsRecorder
 from sim_tests.scenario import ScenarioConfig
+from sim_tests.tracking_metrics import TrackingMetricsAccumulator
 from sim_tests.world import World
 
 
@@ -353,6 +355,22 @@ class _WorldThread:
         self.source.push(obs)
 
 
+def _fins_in_view(world: World) -> tuple[np.ndarray, np.ndarray]:
+    """Ids and fin positions (world NED) of fish inside the left image and the camera's range."""
+    s = world.school
+    fin = caudal_fin_centre(s.centre_m, s.direction, s.body_length_m)
+    rig = world.cfg.rig
+    T_cam_world = (world.vehicle.pose() @ rig.T_body_cam()).inverse()
+    p = T_cam_world.apply(fin)
+    z = p[:, 2]
+    ok = (z > world.cfg.observation.min_range_m) & (
+        np.linalg.norm(p, axis=1) < min(world.cfg.observation.max_range_m, 8.0)
+    )
+    uv = p[:, :2] / np.maximum(z, 1e-6)[:, None] * rig.focal_px
+    ok &= (np.abs(uv[:, 0]) < rig.image_width_px / 2) & (np.abs(uv[:, 1]) < rig.image_height_px / 2)
+    return s.fish_id[ok], fin[ok]
+
+
 def _planner_config(cfg: ScenarioConfig, base: PlannerConfig) -> PlannerConfig:
     """The planner's pen and depth limits from the scenario (one source of truth)."""
     return dataclasses.replace(
@@ -433,9 +451,17 @@ def run_closed_loop(
     if out_dir is not None:
         rec = McapRecorder(out_dir / "run.mcap", {"scenario": cfg.name, "seed": str(seed)})
     ticks: list[TickReport] = []
+    scorer = TrackingMetricsAccumulator()
     wall0 = time.perf_counter()
     try:
-        link.connect(timeout_s=10.0)
+        try:
+            link.connect(timeout_s=60.0 if render_pipeline is not None else 10.0)
+        except Exception:
+            if wt.error is not None:
+                raise RuntimeError(
+                    f"closed loop: the world thread failed: {wt.error!r}"
+                ) from wt.error
+            raise
         runtime = Runtime(
             runtime_cfg or RuntimeConfig(),
             link,
@@ -468,6 +494,10 @@ def run_closed_loop(
 
         def tick(r: TickReport) -> None:
             ticks.append(r)
+            # lockstep: the world waits at the gate while the runtime ticks, so this is the
+            # world at r.now_s (fish the camera could see: in the left image, within range)
+            fid, fin = _fins_in_view(world)
+            scorer.add(runtime.tracks, fid, fin)
             if on_tick is not None:
                 on_tick(r)
 
@@ -492,6 +522,8 @@ def run_closed_loop(
     wall = time.perf_counter() - wall0
     complete = runtime.mission is not None and runtime.mission.progress() >= 1.0
     metrics = recorder.result(world.school, seed, wall, complete, world.static_objects)
+    metrics["controller"] = "closed_loop" if loop.fish_aware else "closed_loop_fish_unaware"
+    metrics.update(scorer.result().as_dict())
     metrics["closed_loop"] = _loop_metrics(runtime, ticks, loop, wt, end_state)
     return ClosedLoopResult(
         metrics, recorder, world, ticks, list(ap.events), list(runtime.supervisor.events), wt.truth

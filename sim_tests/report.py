@@ -116,6 +116,55 @@ def _histogram(res: RunResult, path: Path) -> None:
     plt.close(fig)
 
 
+_CONTROLLERS = {
+    "open_loop": "the fish-unaware path follower: flies the mission reference and ignores the fish",
+    "idle": "zero command: the vehicle only drifts with the current",
+    "closed_loop": "the runtime (observation model -> perception -> fish tracker -> MPC) "
+    "commanding the simulated ArduSub over MAVLink",
+    "closed_loop_fish_unaware": "the same closed loop with the planner blind to the fish "
+    "(the fish-unaware baseline)",
+}
+
+COMPARED = (
+    ("min_clearance_body_lengths", "min clearance (BL)"),
+    ("time_below_standoff_fraction", "time below standoff"),
+    ("time_below_hard_min_fraction", "time below hard minimum"),
+    ("startle_events", "startle events"),
+    ("task_progress", "task progress"),
+    ("duration_s", "duration (s)"),
+    ("mean_speed_m_s", "mean speed (m/s)"),
+    ("tracking.position_rmse_m", "tracking RMSE (m)"),
+)
+
+
+def write_comparison(runs: list[tuple[str, dict[str, Any]]], out_dir: Path) -> None:
+    """Side-by-side table (``comparison.md``) and bar plot (``comparison.png``) of runs."""
+    lines = [
+        "# Fish-aware vs baseline",
+        "",
+        "| metric | " + " | ".join(label for label, _ in runs) + " |",
+        "|---|" + "---|" * len(runs),
+    ]
+    for key, name in COMPARED:
+        lines.append(f"| {name} | " + " | ".join(_fmt(m.get(key)) for _, m in runs) + " |")
+    lines += ["", "![comparison](comparison.png)", ""]
+    (out_dir / "comparison.md").write_text("\n".join(lines), encoding="utf-8")
+    keys = COMPARED[:5]
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.0 * len(keys), 3.2), dpi=110)
+    for ax, (key, name) in zip(axes, keys, strict=True):
+        vals = [float(m.get(key) or 0.0) for _, m in runs]
+        ax.bar(
+            [label for label, _ in runs],
+            vals,
+            color=["tab:green", "tab:red", "tab:blue"][: len(runs)],
+        )
+        ax.set_title(name, fontsize=9)
+        ax.tick_params(labelsize=8)
+    fig.tight_layout()
+    fig.savefig(out_dir / "comparison.png")
+    plt.close(fig)
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.3g}"
@@ -154,12 +203,8 @@ def write_run(res: RunResult, out_dir: Path, plots: bool = True) -> None:
         "",
         cfg.description,
         "",
-        f"Controller: **{cfg.controller}** ("
-        + (
-            "the fish-unaware baseline: flies the mission reference and ignores the fish"
-            if cfg.controller == "open_loop"
-            else "zero command: the vehicle only drifts with the current"
-        )
+        f"Controller: **{m['controller']}** ("
+        + _CONTROLLERS.get(m["controller"], "")
         + "). Clearance is hull circle to the nearest point of a fish body, in that fish's "
         f"body lengths; the standoff is {cfg.metrics.standoff_bl:g} BL.",
         "",
@@ -187,6 +232,34 @@ def write_run(res: RunResult, out_dir: Path, plots: bool = True) -> None:
             f"{o['true_detections_left_mean']:.2f} detected left (recall "
             f"{o['recall_left']:.2f}), {o['stereo_pairs_mean']:.2f} seen in both images, "
             f"{o['false_detections_left_mean']:.2f} false positives per frame.",
+            "",
+        ]
+    cl = m.get("closed_loop")
+    if cl:
+        lines += [
+            "| closed loop | value |",
+            "|---|---|",
+            *[
+                f"| {k} | {_fmt(cl[k])} |"
+                for k in (
+                    "command_path",
+                    "tick_rate_hz",
+                    "command_rate_hz",
+                    "max_command_gap_s",
+                    "solve_ms_median",
+                    "solve_ms_p99",
+                    "planner_fallbacks",
+                    "perception_latency_s_median",
+                    "observation_frames",
+                    "end_armed",
+                    "end_mode",
+                )
+            ],
+            *[f"| {k} | {_fmt(v)} |" for k, v in m.items() if k.startswith("tracking.")],
+            "",
+            "Runtime mode changes: "
+            + (", ".join(f"{e[1]} at {e[0]:.1f} s" for e in cl["events"]) or "none")
+            + ".",
             "",
         ]
     if plots:
