@@ -26,7 +26,7 @@ from planner.fallback import safe_command
 from planner.fish import check_forecast, select_fish, speed_scale, standoff_m
 from planner.linearise import fish_normals, net_normals, travel_directions
 from planner.model import NU, NX, pack_theta, planning_model
-from planner.problem import MPCProblem
+from planner.problem import MPCProblem, stage_limits
 from planner.qp import MPCQP, QPSolution
 
 #: Fish-slot buckets: the QP for k fish uses the smallest bucket >= k (each built once, lazily).
@@ -189,8 +189,8 @@ class Planner:
         p_ref = shape_reference(reference.position_m, travel, x0[:3], F, ds)
         theta = pack_theta(self._u_prev, p_ref, yaw_ref, reference.velocity_m_s)
         q_track = self.model.q(theta)
-        cap = cfg.max_speed_horizontal_m_s * scale
-        self.last_problem = MPCProblem(x0, theta, F, ds, dh, cap, self.r_vehicle_m)
+        cap, cap_v, cap_r = stage_limits(cfg, x0, scale)
+        self.last_problem = MPCProblem(x0, theta, F, ds, dh, cap, cap_v, cap_r, self.r_vehicle_m)
         X_lin, U_lin = self._initial_guess(times, x0)
         self.last_initial_guess = (X_lin.copy(), U_lin.copy())
         converged = False
@@ -198,7 +198,8 @@ class Planner:
         admm = 0
         while True:
             normals = fish_normals(X_lin[:, :3], F)
-            qp.update(x0, q_track, cap, net_normals(X_lin[:, :3], cfg), normals, F, ds, dh)
+            net = net_normals(X_lin[:, :3], cfg)
+            qp.update(x0, q_track, cap, cap_v, cap_r, net, normals, F, ds, dh)
             qp.warm_start(qp.pack(X_lin, U_lin))
             sol = qp.solve()
             iters += 1

@@ -14,6 +14,7 @@ import numpy as np
 from fishaware.frames import FloatArray
 from planner.config import PlannerConfig
 from planner.model import PlanningModel
+from planner.qp import OCTAGON_FACTOR
 
 
 @dataclass(frozen=True, slots=True)
@@ -26,7 +27,9 @@ class MPCProblem:
         fish_m: (k, H, 3) predicted positions of the constrained fish, world NED, m.
         d_soft_m: (k, H) soft standoffs, m.
         d_hard_m: (k,) hard minima, m.
-        speed_cap_m_s: horizontal speed limit after the slowdown, m/s.
+        speed_cap_m_s: (H,) horizontal speed limit per stage after the slowdown, m/s.
+        vertical_cap_m_s: (H,) vertical speed limit per stage, m/s.
+        yaw_rate_cap_rad_s: (H,) yaw rate limit per stage, rad/s.
         r_vehicle_m: hull radius, m.
     """
 
@@ -35,8 +38,33 @@ class MPCProblem:
     fish_m: FloatArray
     d_soft_m: FloatArray
     d_hard_m: FloatArray
-    speed_cap_m_s: float
+    speed_cap_m_s: FloatArray
+    vertical_cap_m_s: FloatArray
+    yaw_rate_cap_rad_s: FloatArray
     r_vehicle_m: float
+
+
+def stage_limits(
+    cfg: PlannerConfig, x0: FloatArray, speed_scale: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per-stage horizontal speed, vertical speed and yaw-rate limits (each (H,)).
+
+    The configured limits (horizontal times the slowdown), widened where the vehicle is faster
+    now to a ramp it can follow braking at 90 % of its acceleration limit: a sudden slowdown or
+    a disturbance then gives a plan that brakes, not an infeasible QP.
+    """
+    k = np.arange(1, cfg.horizon_steps + 1, dtype=np.float64)
+    brake_h = 0.9 * cfg.max_accel_horizontal_m_s2 * cfg.dt_s * k
+    brake_v = 0.9 * cfg.max_accel_vertical_m_s2 * cfg.dt_s * k
+    brake_r = 0.9 * np.deg2rad(cfg.max_yaw_accel_deg_s2) * cfg.dt_s * k
+    v_h = float(np.hypot(x0[4], x0[5]))
+    # the octagon's flats are at cap * cos(22.5 deg): widen so the current speed fits any heading
+    horizontal = np.maximum(
+        cfg.max_speed_horizontal_m_s * speed_scale, (v_h - brake_h) / OCTAGON_FACTOR
+    )
+    vertical = np.maximum(cfg.max_speed_vertical_m_s, abs(float(x0[6])) - brake_v)
+    yaw_rate = np.maximum(np.deg2rad(cfg.max_yaw_rate_deg_s), abs(float(x0[7])) - brake_r)
+    return horizontal, vertical, yaw_rate
 
 
 def violations(cfg: PlannerConfig, problem: MPCProblem, X: FloatArray) -> dict[str, FloatArray]:

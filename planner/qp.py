@@ -8,7 +8,7 @@ block                  row                                                      
 =====================  =========================================================  ======
 dynamics (8H)          ``x_{k+1} - A x_k - B u_k = 0`` (``= A x_0`` at k = 0)      bounds
 horizontal speed (4H)  ``|c_j . v_xy| <= b``, 4 directions (an octagon)           bounds
-vertical, yaw rate     ``|v_down| <= v_max``, ``|yaw_rate| <= r_max``             no
+vertical, yaw rate     ``|v_down| <= v_max``, ``|yaw_rate| <= r_max``             bounds
 acceleration (4H)      ``|u| <= a_max`` per axis                                  no
 depth (2H)             ``down + s_depth >= min``, ``down - s_depth <= max``       no
 net (H)                ``n_k . (p_xy - c) - s_net <= R - margin - r_vehicle``     values
@@ -122,6 +122,7 @@ class MPCQP:
                 lo.append(-1.0)
                 hi.append(1.0)
                 row += 1
+        self._rows_vz_r = row
         vz, rmax = cfg.max_speed_vertical_m_s, np.deg2rad(cfg.max_yaw_rate_deg_s)
         for k in range(H):
             for j, lim in ((6, vz), (7, rmax)):
@@ -212,7 +213,9 @@ class MPCQP:
         self,
         x0: FloatArray,
         q_track: FloatArray,
-        speed_cap_m_s: float,
+        speed_cap_m_s: FloatArray,
+        vertical_cap_m_s: FloatArray,
+        yaw_rate_cap_rad_s: FloatArray,
         net_normal: FloatArray,
         fish_normal: FloatArray,
         fish_pos_m: FloatArray,
@@ -224,7 +227,9 @@ class MPCQP:
         Args:
             x0: (8,) current state.
             q_track: (12H,) tracking cost linear term.
-            speed_cap_m_s: horizontal speed limit this tick (after the slowdown), m/s.
+            speed_cap_m_s: (H,) horizontal speed limit per stage (after the slowdown), m/s.
+            vertical_cap_m_s: (H,) vertical speed limit per stage, m/s.
+            yaw_rate_cap_rad_s: (H,) yaw rate limit per stage, rad/s.
             net_normal: (H, 2) unit horizontal normals from the pen centre.
             fish_normal: (k, H, 3) unit normals from each fish to the linearisation point,
                 ``k <= n_slots``; slots beyond ``k`` are switched off.
@@ -241,10 +246,14 @@ class MPCQP:
         ax0 = self.model.A @ x0
         lo[:NX] = ax0
         hi[:NX] = ax0
-        b = speed_cap_m_s * OCTAGON_FACTOR
+        b = np.repeat(np.asarray(speed_cap_m_s) * OCTAGON_FACTOR, 4)
         sl = slice(self._rows_speed, self._rows_speed + 4 * H)
         lo[sl] = -b
         hi[sl] = b
+        vr = np.stack([vertical_cap_m_s, yaw_rate_cap_rad_s], axis=1).ravel()
+        sl = slice(self._rows_vz_r, self._rows_vz_r + 2 * H)
+        lo[sl] = -vr
+        hi[sl] = vr
         vals[self._net_idx] = net_normal
         c = np.asarray(self.cfg.pen_centre_m)
         r_eff = self.cfg.pen_radius_m - self.cfg.net_margin_m - self.r_vehicle_m

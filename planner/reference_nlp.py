@@ -56,7 +56,7 @@ class ReferenceNLP:
         F = ca.SX.sym("F", 3 * k * H)
         ds = ca.SX.sym("ds", k * H)
         dh = ca.SX.sym("dh", k)
-        cap = ca.SX.sym("cap")
+        cap = ca.SX.sym("cap", H)
         X = ca.reshape(w[: NX * H], NX, H)
         U = ca.reshape(w[NX * H :], NU, H)
         g: list[Any] = []
@@ -78,8 +78,8 @@ class ReferenceNLP:
             x_prev = X[:, t]
             for cx, cy in _DIRS:
                 proj = cx * X[4, t] + cy * X[5, t]
-                add(proj - cap * OCTAGON_FACTOR, -ca.inf, 0.0)
-                add(proj + cap * OCTAGON_FACTOR, 0.0, ca.inf)
+                add(proj - cap[t] * OCTAGON_FACTOR, -ca.inf, 0.0)
+                add(proj + cap[t] * OCTAGON_FACTOR, 0.0, ca.inf)
             add(X[2, t] + s_d[t], cfg.min_depth_m, ca.inf)
             add(X[2, t] - s_d[t], -ca.inf, cfg.max_depth_m)
             dxy = X[0:2, t] - c
@@ -148,13 +148,15 @@ class ReferenceNLP:
                 np.ravel(problem.fish_m),
                 np.ravel(problem.d_soft_m),
                 problem.d_hard_m,
-                [problem.speed_cap_m_s],
+                problem.speed_cap_m_s,
             ]
         )
         t0 = time.perf_counter()
-        res = self._solver(
-            x0=z0, p=params, lbg=self._lbg, ubg=self._ubg, lbx=self._lbx, ubx=self._ubx
-        )
+        lbx, ubx = self._lbx.copy(), self._ubx.copy()
+        rows = NX * np.arange(H)
+        ubx[rows + 6], ubx[rows + 7] = problem.vertical_cap_m_s, problem.yaw_rate_cap_rad_s
+        lbx[rows + 6], lbx[rows + 7] = -problem.vertical_cap_m_s, -problem.yaw_rate_cap_rad_s
+        res = self._solver(x0=z0, p=params, lbg=self._lbg, ubg=self._ubg, lbx=lbx, ubx=ubx)
         elapsed = time.perf_counter() - t0
         stats = self._solver.stats()
         z = np.asarray(res["x"]).ravel()

@@ -134,7 +134,17 @@ def test_updated_structure_equals_a_fresh_setup():
                 np.zeros(3 * H),
             ]
         )
-        args = (x0, model.q(theta), 0.5, net, normals, fish, np.full((3, H), 1.5), np.full(3, 0.8))
+        caps = (np.full(H, 0.5), np.full(H, 0.3), np.full(H, 0.5))
+        args = (
+            x0,
+            model.q(theta),
+            *caps,
+            net,
+            normals,
+            fish,
+            np.full((3, H), 1.5),
+            np.full(3, 0.8),
+        )
         fresh = MPCQP(model, cfg, 4, 0.37)
         fresh.update(*args)
         reused.update(*args)

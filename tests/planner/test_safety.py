@@ -189,3 +189,26 @@ def test_back_away_respects_depth_and_net():
     assert cmd.velocity_m_s[0] <= 1e-12  # no outward radial motion through the net
     assert cmd.velocity_m_s[2] >= 0.0  # no motion above the shallowest depth
     assert cmd.velocity_m_s[1] < -0.1  # but it still backs away along the net
+
+
+def test_sudden_slowdown_brakes_instead_of_failing():
+    """A fish appearing close while the vehicle cruises at top speed: the cap drops to 20 %, the
+    plan must brake within the acceleration limit rather than be infeasible."""
+    planner = Planner(CFG)
+    now = 0.0
+    times = planner.horizon_times(now)
+    p = np.array([0.0, 0.0, 6.0])
+    v = np.array([0.5, 0.0, 0.0])
+    fish = constant_velocity_forecast([[0.0, 2.2, 6.0]], [[0.0, 0.6, 0.0]], [0.44], times, now)
+    state = vehicle_state(p, v, 0.0, 0.0, now)
+    scale = planner.speed_scale(state, fish, now)
+    tracker = MissionTracker(
+        MissionConfig(kind="waypoints", waypoints_m=((20, 0, 6),), speed_m_s=0.5), p, now
+    )
+    res = planner.solve(state, fish, tracker.reference(p, now, times, scale), now)
+    speed = np.linalg.norm(res.velocity_m_s[:, :2], axis=1)
+    print(f"scale {scale:.2f}: status {res.status.value}, planned speed {np.round(speed[:8], 3)}")
+    assert scale < 0.5
+    assert res.ok, res.detail
+    assert speed[-1] <= CFG.max_speed_horizontal_m_s * scale + 1e-3
+    assert np.all(np.diff(speed) <= CFG.max_accel_horizontal_m_s2 * CFG.dt_s * np.sqrt(2) + 1e-6)
