@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "serve a simulated ArduSub over MAVLink for any GCS",
     ),
     "preflight": ("bridge.mavlink.preflight", "check an ArduSub vehicle is ready to be commanded"),
+    "run": ("bridge.run_cli", "drive a vehicle: camera -> perception -> tracker -> MPC -> MAVLink"),
     "tune": ("sim_tests.tune", "sweep standoff parameters over scenarios and seeds: Pareto table"),
 }
 

@@ -36,11 +36,15 @@ def write_recording(
     n_fish: int = 20,
     fps: float = 25.0,
     speed_m_s: float = 0.3,
+    range_m: tuple[float, float] = (0.5, 4.0),
 ) -> Path:
-    """Render ``n_frames`` of a school swimming past the camera; returns ``out_dir``."""
+    """Render ``n_frames`` of a school swimming past the camera; returns ``out_dir``.
+
+    The fins start uniformly in depth over ``range_m`` (m along the optical axis).
+    """
     rng = np.random.default_rng(seed)
     T = camera_pose_looking_north()
-    centre, direction, bl, ids = random_scene(calib, T, rng, n_fish)
+    centre, direction, bl, ids = random_scene(calib, T, rng, n_fish, range_m)
     velocity = speed_m_s * direction / np.linalg.norm(direction, axis=1, keepdims=True)
     (out_dir / "left").mkdir(parents=True, exist_ok=True)
     (out_dir / "right").mkdir(parents=True, exist_ok=True)

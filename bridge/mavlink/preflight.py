@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"preflight: FAIL: {exc}")
         return 1
     try:
-        ready, lines = _report(link, cfg, args.rate_window_s)
+        ready, lines = readiness(link, cfg, args.rate_window_s)
         print("\n".join(lines))
         if args.motion_test and ready:
             ready = _motion_test(link, args.speed_m_s, args.duration_s)
@@ -81,7 +81,11 @@ def run(args: argparse.Namespace) -> int:
         link.close()
 
 
-def _report(link: ArduSubLink, cfg: MavlinkConfig, window_s: float) -> tuple[bool, list[str]]:
+def readiness(link: ArduSubLink, cfg: MavlinkConfig, window_s: float) -> tuple[bool, list[str]]:
+    """The preflight checks on a connected link: (ready, report lines with [ok]/[FAIL] marks).
+
+    Used by ``fishaware preflight`` and by ``fishaware run`` before it engages.
+    """
     tel = link.telemetry
     hb = tel.heartbeat
     lines = [f"autopilot at {link.url}"]

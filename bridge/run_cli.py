@@ -1,0 +1,423 @@
+"""``fishaware run``: drive a real vehicle with the fish-aware loop.
+
+``fishaware run --mavlink URL --camera SOURCE --calib FILE... --detector MODEL.onnx
+[--mission FILE] [--config FILE] [--out DIR]``
+
+1. loads the config, calibration, detector and camera (bad input: exit 2, one sentence naming
+   the file/field/source);
+2. connects to the autopilot and runs the preflight checks of ``fishaware preflight``
+   (``bridge.mavlink.preflight.readiness``); any failed check: exit 1, naming what failed;
+3. starts the camera and the image pipeline (``bridge.live_source``) and waits for the first
+   perceived frame;
+4. engages (GUIDED or ALT_HOLD, arms) and runs ``bridge.runtime.Runtime`` at its rate until the
+   mission completes (exit 0), a pilot takes over (exit 3, never disarmed: the pilot has it), the
+   camera ends or fails (exit 1), Ctrl-C / SIGTERM (exit 130) or ``--max-duration-s``;
+5. however it ends (an unhandled error included): zero velocity, then disarm unless
+   ``--leave-armed``; the run folder keeps ``run.mcap``, ``link.tlog`` and ``run.json``.
+
+The run folder is new for every run (``DIR/<date>-<time>_run[_k]``); nothing is overwritten.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from datetime import datetime
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from bridge.frame_source import FrameSource, SourceError, open_camera
+from bridge.live_source import GroundTruthReplay, LiveObservationSource, LiveSourceConfig
+from bridge.mavlink.ardusub import ArduSubLink
+from bridge.mavlink.config import MavlinkConfig
+from bridge.mavlink.link import LinkError
+from bridge.mavlink.preflight import readiness
+from bridge.recording import McapRecorder
+from bridge.runtime import Runtime, RuntimeConfig, TickReport
+from bridge.watchdog import RuntimeMode
+from estimation import EstimationConfig, FishTracker
+from fishaware.config import ConfigError, load, load_yaml, spec, to_mapping
+from fishaware.config import from_mapping as config_from_mapping
+from fishaware.mission import MissionConfig
+from fishaware.rig import StereoRigConfig, VehicleBodyConfig
+from perception.calib_io import load_calibration
+from perception.calibration import CalibrationError
+from perception.cli_calib import add_calibration_arguments
+from perception.detector import Detector, GroundTruthDetector
+from perception.onnx_detector import ModelError, OnnxDetector
+from perception.runner import Perception, PerceptionConfig
+from planner.config import PlannerConfig
+from planner.mpc import Planner
+
+GROUND_TRUTH_PREFIX = "ground-truth:"
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_PILOT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+@dataclass(frozen=True, slots=True)
+class RunConfig:
+    """The ``run`` section of the config file: how ``fishaware run`` starts and ends."""
+
+    preflight_window_s: float = spec(2.0, 0.5, 30.0, "telemetry-rate window of the preflight, s")
+    first_frame_timeout_s: float = spec(
+        15.0, 0.5, 300.0, "the camera must deliver a perceived frame within this, s"
+    )
+    engage_timeout_s: float = spec(10.0, 0.5, 60.0, "mode change and arming must confirm within, s")
+    end_on_complete_s: float = spec(
+        2.0, 0.0, 60.0, "hold this long after the mission completes before ending, s"
+    )
+    disarm_timeout_s: float = spec(3.0, 0.5, 30.0, "disarm must confirm within this, s")
+    status_period_s: float = spec(2.0, 0.1, 600.0, "period of the status line, s")
+    camera: LiveSourceConfig = field(default_factory=LiveSourceConfig)
+
+
+@dataclass(frozen=True, slots=True)
+class _Configs:
+    rig: StereoRigConfig
+    body: VehicleBodyConfig
+    mission: MissionConfig
+    estimation: EstimationConfig
+    perception: PerceptionConfig
+    planner: PlannerConfig
+    runtime: RuntimeConfig
+    mavlink: MavlinkConfig
+    run: RunConfig
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Command-line options of ``fishaware run``."""
+    parser.add_argument(
+        "--mavlink", required=True, help="autopilot URL as pymavlink takes it (udpin:, tcp:, ...)"
+    )
+    parser.add_argument(
+        "--camera",
+        required=True,
+        help="video file (side by side), image folder, device (/dev/videoN or index) or "
+        "GStreamer pipeline",
+    )
+    parser.add_argument("--camera-right", help="right camera, when not side by side")
+    parser.add_argument("--calib", nargs="+", required=True, help="stereo calibration file(s)")
+    add_calibration_arguments(parser)
+    parser.add_argument(
+        "--detector",
+        required=True,
+        help="Ultralytics ONNX fin detector; ground-truth:RECORDING_DIR replays a rendered "
+        "recording's boxes (testing only)",
+    )
+    parser.add_argument(
+        "--mission", type=Path, help="YAML mission (a 'mission' section or mapping)"
+    )
+    parser.add_argument("--config", type=Path, help="YAML config (default: built-in defaults)")
+    parser.add_argument("--out", type=Path, default=Path("runs"), help="parent of the run folder")
+    parser.add_argument("--leave-armed", action="store_true", help="do not disarm at the end")
+    parser.add_argument(
+        "--loop", action="store_true", help="replay a recorded camera source from its start"
+    )
+    parser.add_argument(
+        "--fps", type=float, default=None, help="recording frame rate when unknown (default rig)"
+    )
+    parser.add_argument(
+        "--max-duration-s", type=float, default=0.0, help="end after this long (0 = mission)"
+    )
+    parser.add_argument(
+        "--connect-timeout-s", type=float, default=None, help="wait for a heartbeat, s"
+    )
+    parser.add_argument("--signing-key", type=Path, help="MAVLink 2 signing key file")
+
+
+def _load_configs(args: argparse.Namespace) -> _Configs:
+    path = args.config
+
+    def section(cls: type[Any], name: str) -> Any:
+        return load(cls, path, name) if path is not None else cls()
+
+    mission = section(MissionConfig, "mission")
+    if args.mission is not None:
+        data = load_yaml(args.mission)
+        key = ""
+        if isinstance(data, dict) and "mission" in data:
+            data, key = data["mission"], "mission"
+        mission = config_from_mapping(MissionConfig, data, str(args.mission), key)
+    mav = section(MavlinkConfig, "mavlink")
+    if args.signing_key is not None:
+        mav = replace(mav, signing_key_file=str(args.signing_key))
+    return _Configs(
+        section(StereoRigConfig, "rig"),
+        section(VehicleBodyConfig, "vehicle_body"),
+        mission,
+        section(EstimationConfig, "estimation"),
+        section(PerceptionConfig, "perception"),
+        section(PlannerConfig, "planner"),
+        section(RuntimeConfig, "runtime"),
+        mav,
+        section(RunConfig, "run"),
+    )
+
+
+def _detector(spec_text: str, cfg: PerceptionConfig) -> Detector:
+    if spec_text.startswith(GROUND_TRUTH_PREFIX):
+        folder = Path(spec_text[len(GROUND_TRUTH_PREFIX) :])
+        try:
+            return GroundTruthReplay(GroundTruthDetector.load(folder))
+        except OSError as exc:
+            raise ModelError(
+                f"--detector {spec_text}: expected a rendered recording folder with "
+                f"ground_truth.jsonl, found {exc.strerror or exc}"
+            ) from None
+    return OnnxDetector(Path(spec_text), cfg.detector)
+
+
+def new_run_dir(parent: Path, now: datetime) -> Path:
+    """A folder that did not exist before: ``<parent>/<date>-<time>_run[_k]``."""
+    base = f"{now:%Y%m%d-%H%M%S}_run"
+    parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10000):
+        d = parent / (base if k == 1 else f"{base}_{k}")
+        try:
+            d.mkdir()
+        except FileExistsError:
+            continue
+        return d
+    raise RuntimeError(f"could not create a new run folder under {parent}")
+
+
+def _say(text: str) -> None:
+    print(f"run: {text}", flush=True)
+
+
+class _Stopper:
+    """Ctrl-C / SIGTERM set ``event`` (the loop ends and stops the vehicle); a second one raises."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signal_name: str | None = None
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.event.is_set():
+            raise KeyboardInterrupt
+        self.signal_name = signal.Signals(signum).name
+        self.event.set()
+
+    def __enter__(self) -> _Stopper:
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the vehicle (see the module docstring for the sequence and the exit codes)."""
+    try:
+        cfg = _load_configs(args)
+        calib = load_calibration(args.calib, args.translation_unit, args.image_size)
+        detector = _detector(args.detector, cfg.perception)
+        size = (calib.image_width_px, calib.image_height_px)
+        fps = args.fps if args.fps is not None else cfg.rig.fps
+        camera = open_camera(args.camera, args.camera_right, fps, args.loop, size)
+    except (ConfigError, CalibrationError, ModelError, SourceError) as exc:
+        _say(str(exc))
+        return EXIT_BAD_INPUT
+    if isinstance(detector, GroundTruthReplay) and not camera.paced:
+        camera.close()
+        _say(f"--detector {args.detector}: replays a recording; the camera must be one too")
+        return EXIT_BAD_INPUT
+    _say(f"camera {camera.name} ({'recording' if camera.paced else 'live'}, {camera.fps:g} fps)")
+    _say(f"detector: {detector.name}; calibration: {calib.source}")
+    out = new_run_dir(args.out, datetime.now())
+    _say(f"run folder {out}")
+    link = ArduSubLink(args.mavlink, cfg.mavlink, tlog_path=out / "link.tlog")
+    summary: dict[str, Any] = {"argv": sys.argv, "mavlink": args.mavlink, "camera": camera.name}
+    try:
+        return _run(args, cfg, calib, detector, camera, link, out, summary)
+    finally:
+        link.close()
+        (out / "run.json").write_text(json.dumps(summary, indent=2, default=str), "utf-8")
+
+
+def _run(
+    args: argparse.Namespace,
+    cfg: _Configs,
+    calib: Any,
+    detector: Detector,
+    camera: FrameSource,
+    link: ArduSubLink,
+    out: Path,
+    summary: dict[str, Any],
+) -> int:
+    try:
+        link.connect(args.connect_timeout_s)
+    except LinkError as exc:
+        camera.close()
+        summary["result"] = f"preflight failed: {exc}"
+        _say(f"preflight FAIL: {exc}; not starting")
+        return EXIT_FAILED
+    ready, lines = readiness(link, cfg.mavlink, cfg.run.preflight_window_s)
+    print("\n".join(lines), flush=True)
+    if not ready:
+        failed = [ln.split("[FAIL]", 1)[1].strip() for ln in lines if "[FAIL]" in ln]
+        camera.close()
+        summary["result"] = "preflight failed: " + "; ".join(failed)
+        _say(f"preflight FAIL at {link.url}: {'; '.join(failed)}; not starting")
+        return EXIT_FAILED
+    _say("preflight ok")
+    perception = Perception(calib, detector, cfg.perception)
+    source = LiveObservationSource(
+        camera,
+        perception,
+        time.monotonic,
+        cfg.run.camera,
+        detector.bind if isinstance(detector, GroundTruthReplay) else None,
+    ).start()
+    recorder = McapRecorder(
+        out / "run.mcap", {"command": "fishaware run", "mavlink": link.url, "camera": camera.name}
+    )
+    runtime = Runtime(
+        cfg.runtime,
+        link,
+        source,
+        FishTracker(cfg.estimation.tracker, T_body_cam=cfg.rig.T_body_cam()),
+        Planner(cfg.planner, cfg.body),
+        cfg.mission,
+        cfg.rig,
+        recorder,
+    )
+    ticks: list[TickReport] = []
+    result = "not started"
+    code = EXIT_FAILED
+    pilot = False
+    try:
+        with _Stopper() as stopper:
+            if not source.wait_first(cfg.run.first_frame_timeout_s):
+                why = source.failed or f"no frame within {cfg.run.first_frame_timeout_s:g} s"
+                result = f"camera {camera.name}: {why}"
+                _say(f"{result}; not starting")
+                return EXIT_FAILED
+            if stopper.event.is_set():
+                result = f"interrupted ({stopper.signal_name}) before engaging"
+                return EXIT_INTERRUPTED
+            path = runtime.engage(cfg.run.engage_timeout_s)
+            _say(f"engaged: {link.telemetry.mode}, armed; command path {path.value}")
+            result, code = _loop(args, cfg, runtime, source, stopper, ticks)
+            pilot = code == EXIT_PILOT
+    except LinkError as exc:
+        result = f"link error: {exc}"
+        _say(result)
+    except BaseException as exc:
+        result = f"unhandled error: {type(exc).__name__}: {exc}"
+        _say(f"{result}; stopping the vehicle")
+        raise
+    finally:
+        end = _make_safe(link, leave_armed=args.leave_armed or pilot, cfg=cfg.run)
+        source.close()
+        recorder.close()
+        summary.update(_summary(runtime, source, ticks, result, end, out))
+        _say(f"{result}; vehicle {end}")
+    return code
+
+
+def _loop(
+    args: argparse.Namespace,
+    cfg: _Configs,
+    runtime: Runtime,
+    source: LiveObservationSource,
+    stopper: _Stopper,
+    ticks: list[TickReport],
+) -> tuple[str, int]:
+    """Tick the runtime until the mission completes or something ends the run."""
+    outcome: list[tuple[str, int]] = []
+    start = time.monotonic()
+    done_at: list[float] = []
+    next_status = [start]
+
+    def until(r: TickReport) -> bool:
+        ticks.append(r)
+        if r.now_s >= next_status[0]:
+            next_status[0] += cfg.run.status_period_s
+            lat = (
+                "-"
+                if not math.isfinite(r.perception_latency_s)
+                else f"{r.perception_latency_s:.2f}"
+            )
+            _say(
+                f"t={r.now_s - start:6.1f} s {r.mode.value:<16} progress {100 * r.progress:5.1f} % "
+                f"tracks {r.n_tracks:3d} latency {lat} s  ({r.reason})"
+            )
+        if r.mode == RuntimeMode.PILOT_OVERRIDE:
+            outcome.append((f"pilot took over ({r.reason})", EXIT_PILOT))
+        elif (why := source.failed) is not None:
+            outcome.append((f"camera stopped: {why}", EXIT_FAILED))
+        elif r.progress >= 1.0:
+            done_at.append(r.now_s)
+            if r.now_s - done_at[0] >= cfg.run.end_on_complete_s:
+                outcome.append(("mission complete", EXIT_OK))
+        elif args.max_duration_s > 0 and r.now_s - start >= args.max_duration_s:
+            outcome.append((f"--max-duration-s {args.max_duration_s:g} reached", EXIT_FAILED))
+        return bool(outcome)
+
+    runtime.run(time.monotonic, stopper.event.wait, until=until, stop_event=stopper.event)
+    if outcome:
+        return outcome[0]
+    return f"interrupted ({stopper.signal_name or 'stop'})", EXIT_INTERRUPTED
+
+
+def _make_safe(link: ArduSubLink, leave_armed: bool, cfg: RunConfig) -> str:
+    """Zero the command, then disarm (forced on a retry) unless asked not to; never raises."""
+    for attempt in range(3):
+        try:
+            link.stop()
+            if leave_armed or not link.telemetry.armed:
+                break
+            link.disarm(cfg.disarm_timeout_s, force=attempt > 0)
+            break
+        except LinkError as exc:
+            _say(f"disarm attempt {attempt + 1} failed: {exc}")
+    armed = link.telemetry.armed
+    return f"stopped, {'ARMED' if armed else 'disarmed'}, mode {link.telemetry.mode}"
+
+
+def _summary(
+    rt: Runtime,
+    source: LiveObservationSource,
+    ticks: list[TickReport],
+    result: str,
+    end: str,
+    out: Path,
+) -> dict[str, Any]:
+    lat = np.array([t.perception_latency_s for t in ticks if math.isfinite(t.perception_latency_s)])
+    sent = [t.now_s for t in ticks if t.sent is not None]
+    span = ticks[-1].now_s - ticks[0].now_s if len(ticks) > 1 else 0.0
+    c = rt.counters
+    return {
+        "result": result,
+        "end": end,
+        "ticks": len(ticks),
+        "command_rate_hz": len(sent) / span if span > 0 else None,
+        "progress": ticks[-1].progress if ticks else 0.0,
+        "frame_to_tick_latency_s_median": float(np.median(lat)) if len(lat) else None,
+        "frame_to_tick_latency_s_p95": float(np.percentile(lat, 95)) if len(lat) else None,
+        "counters": {
+            "commands_sent": c.commands_sent,
+            "commands_withheld": c.commands_withheld,
+            "observation_frames": c.observation_frames,
+            "frames_without_pose": c.frames_without_pose,
+            "planner_fallbacks": c.planner_fallbacks,
+            "stops_sent": c.stops_sent,
+        },
+        "events": [list(e) for e in rt.supervisor.events],
+        "camera_stats": source.stats.summary(),
+        "link": to_mapping(rt.link.status()) if hasattr(rt.link, "status") else None,
+        "files": sorted(p.name for p in out.iterdir()),
+    }
