@@ -24,9 +24,17 @@ from sim_tests.vehicle import SimVehicle, VehicleDynamicsConfig
 def pair():
     made = []
 
-    def make(position=True, cfg=None, yaw_rad=0.0, url="udpin:127.0.0.1:0", link_cfg=None, **kw):
+    def make(
+        position=True,
+        cfg=None,
+        yaw_rad=0.0,
+        url="udpin:127.0.0.1:0",
+        link_cfg=None,
+        udp_latest_only=False,
+        **kw,
+    ):
         veh = SimVehicle(VehicleDynamicsConfig(), np.array([0.0, 0.0, 5.0]), yaw_rad)
-        srv = start_sim_autopilot(position, url, cfg, vehicle=veh)
+        srv = start_sim_autopilot(position, url, cfg, vehicle=veh, udp_latest_only=udp_latest_only)
         link = ArduSubLink(srv.client_url, link_cfg, **kw)
         made.append((srv, link))
         link.connect(3.0)
@@ -176,9 +184,11 @@ def test_gcs_failsafe_when_bridge_goes_silent_and_pilot_keepalive(pair):
     time.sleep(1.0)
     assert srv.snapshot()["mode"] == "ALT_HOLD"  # does not return to GUIDED by itself
     link2.close()
-    t = wait_for(lambda: not srv.snapshot()["armed"], 3.0, 0.01)
-    print(f"pilot-input failsafe (FS_PILOT_TIMEOUT=3 s) disarmed {t:.2f} s after link2 closed")
-    assert t is not None and t < 3.3
+    assert wait_for(lambda: not srv.snapshot()["armed"], 4.5, 0.01) is not None
+    t_off = next(t for t, text in srv.snapshot()["events"] if "pilot input failsafe" in text)
+    t = t_off - srv.autopilot.last_pilot_input_s
+    print(f"pilot-input failsafe (FS_PILOT_TIMEOUT=3 s) disarmed {t:.3f} s after the last sticks")
+    assert 3.0 <= t < 3.1
 
 
 def test_link_loss_detected_within_1s_and_reconnects(pair):
@@ -194,21 +204,94 @@ def test_link_loss_detected_within_1s_and_reconnects(pair):
         link.arm()
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="UDP re-hearing after a paused autopilot is intermittent under load (open issue)",
-)
-def test_udp_link_comes_back_after_pause(pair):
+def _lose_then_recover(link, events, silence, resume, window_s=0.0, timeout_s=3.0):
+    """Silence the autopilot until the link reports the loss (and ``window_s`` passed), resume.
+
+    Returns (loss detection time after silencing, recovery time after resuming), s.
+    """
+    t0 = time.monotonic()
+    silence()
+    t_loss = wait_for(lambda: not link.status().up, 2.0, 0.01)
+    assert t_loss is not None and t_loss < 1.0 and events == [False]
+    assert not link.send_velocity(vel(Frame.WORLD_NED, [0.1, 0.0, 0.0]))  # withheld
+    time.sleep(max(0.0, t0 + window_s - time.monotonic()))
+    resume()
+    t_back = wait_for(
+        lambda: link.status().up and link.latest_state(0.3) is not None, timeout_s, 0.01
+    )
+    return t_loss, t_back
+
+
+@pytest.mark.parametrize("latest_only", [False, True], ids=["all-peers", "latest-peer"])
+def test_udp_link_comes_back_after_pause(pair, latest_only):
+    # latest-peer: the vehicle replies only to the address it heard last (mavlink-router)
     events = []
-    srv, link = pair(position=True, on_link=events.append)
-    srv.pause()
-    assert wait_for(lambda: not link.status().up, 2.0, 0.01) is not None
-    srv.resume()
-    t = wait_for(lambda: link.status().reconnects == 1 and link.latest_state(0.3) is not None, 8.0)
+    srv, link = pair(position=True, on_link=events.append, udp_latest_only=latest_only)
+    t_loss, t_back = _lose_then_recover(link, events, srv.pause, srv.resume)
     st = link.status()
-    print(f"link back {t:.2f} s after resume; {st}")
-    assert t is not None and st.losses == 1 and st.reconnects == 1 and events == [False, True]
+    print(f"UDP pause: loss reported after {t_loss:.2f} s, link back {t_back} s after resume; {st}")
+    assert t_back is not None and t_back < 0.5
+    assert (st.losses, st.reconnects, st.reopens) == (1, 1, 0) and events == [False, True]
     link.arm()
+    assert srv.snapshot()["armed"]
+
+
+def test_udp_autopilot_reboot_on_same_port(pair):
+    # a new autopilot process on the same port: fresh state, never heard of us before
+    events = []
+    srv, link = pair(position=True, on_link=events.append, udp_latest_only=True)
+    link.engage()
+    url = srv.url
+    box = {}
+
+    def reboot():
+        srv.stop()
+
+    def boot():
+        box["t_boot"] = link.now()
+        box["srv"] = start_sim_autopilot(True, url, udp_latest_only=True)
+
+    try:
+        t_loss, t_back = _lose_then_recover(link, events, reboot, boot)
+        print(f"UDP reboot: loss after {t_loss:.2f} s, link back {t_back} s after the new boot")
+        assert t_back is not None and t_back < 1.6  # the new vehicle hears our 1 Hz heartbeat
+        assert wait_for(lambda: link.telemetry.heartbeat_s > box["t_boot"], 1.5) is not None
+        assert link.latest_state(0.3).mode == "MANUAL" and not link.latest_state(0.3).armed
+        assert link.engage() == CommandPath.GUIDED and box["srv"].snapshot()["armed"]
+        assert events == [False, True] and link.status().reopens == 0
+    finally:
+        link.close()
+        if "srv" in box:
+            box["srv"].stop()
+
+
+def test_connection_withheld_window_recovers(pair):
+    # sim_tests/closed_loop.py's telemetry-loss fault: the autopilot neither reads nor sends
+    # for the window (connection = None), then gets the same connection object back. 2.5 s:
+    # a silence of FS_PILOT_TIMEOUT (3 s) or more disarms, as on ArduSub (no MANUAL_CONTROL)
+    events = []
+    srv, link = pair(position=True, on_link=events.append, udp_latest_only=True)
+    link.engage()
+    ap, conn = srv.autopilot, srv.autopilot.connection
+
+    def withhold(c):
+        with srv.lock:
+            ap.connection = c
+
+    withhold(None)
+    time.sleep(0.4)  # shorter than link_timeout_s: no loss
+    withhold(conn)
+    time.sleep(0.5)
+    assert link.status().up and events == []
+    t_loss, t_back = _lose_then_recover(
+        link, events, lambda: withhold(None), lambda: withhold(conn), window_s=2.5
+    )
+    st = link.status()
+    print(f"2.5 s withheld connection: loss after {t_loss:.2f} s, back {t_back} s after; {st}")
+    assert t_back is not None and t_back < 0.5 and events == [False, True]
+    assert srv.snapshot()["armed"] and srv.snapshot()["mode"] == "GUIDED"
+    drive(link, vel(Frame.WORLD_NED, [0.3, 0.0, 0.0]), 1.0)
+    assert srv.snapshot()["world_velocity_m_s"][0] > 0.1
 
 
 def test_tcp_server_restart_reopens(pair):

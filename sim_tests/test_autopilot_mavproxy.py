@@ -4,12 +4,34 @@ import shutil
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
+
+
+class _Lines:
+    """A process's output, read on a thread, waited on by content (no fixed sleeps)."""
+
+    def __init__(self, proc: subprocess.Popen) -> None:
+        self.text = ""
+        self._cv = threading.Condition()
+        threading.Thread(target=self._read, args=(proc,), daemon=True).start()
+
+    def _read(self, proc: subprocess.Popen) -> None:
+        for line in proc.stdout:
+            with self._cv:
+                self.text += line
+                self._cv.notify_all()
+
+    def wait(self, needle: str, timeout_s: float) -> float | None:
+        t0 = time.monotonic()
+        with self._cv:
+            ok = self._cv.wait_for(lambda: needle in self.text, timeout_s)
+        return time.monotonic() - t0 if ok else None
 
 
 @pytest.mark.skipif(not MAVPROXY.exists() and not shutil.which("mavproxy.py"), reason="no MAVProxy")
@@ -20,31 +42,40 @@ def test_mavproxy_sees_heartbeat_changes_mode_and_arms():
     s.close()
     fa = Path(sys.executable).parent / "fishaware"
     sim = subprocess.Popen(
-        [str(fa), "sim-autopilot", "--url", f"udpin:127.0.0.1:{port}", "--duration-s", "15",
-         "--status-period-s", "1"],
+        [str(fa), "sim-autopilot", "--url", f"udpin:127.0.0.1:{port}", "--duration-s", "60",
+         "--status-period-s", "0.5"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
+    mp = None
     try:
-        time.sleep(1.0)
+        sim_out = _Lines(sim)
+        assert sim_out.wait("simulated ArduSub on", 30.0) is not None
         mp = subprocess.Popen(
             [str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}", "--no-state",
              "--default-modules=mode,arm"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         )  # fmt: skip
-        for line, wait_s in (("", 5.0), ("mode ALT_HOLD", 2.0), ("arm throttle", 2.0)):
-            time.sleep(wait_s)
+        out = _Lines(mp)
+        t_hb = out.wait("Detected vehicle 1:1", 30.0)
+        for line, answer in (
+            ("mode ALT_HOLD", "DO_SET_MODE: ACCEPTED"),
+            ("arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED"),
+        ):
             mp.stdin.write(line + "\n")
             mp.stdin.flush()
-        time.sleep(1.5)
-        mp.stdin.write("exit\n")
-        mp.stdin.flush()
-        out, _ = mp.communicate(timeout=10)
+            assert out.wait(answer, 10.0) is not None, out.text[-1500:]
+        assert out.wait("ARMED", 5.0) is not None
+        t_sim = sim_out.wait("mode ALT_HOLD  armed True", 5.0)
     finally:
+        if mp is not None:
+            mp.stdin.close()  # EOF: MAVProxy exits
+            try:
+                mp.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                mp.kill()
         sim.terminate()
-        sim_out, _ = sim.communicate(timeout=10)
-    print(out[-1500:])
-    print(sim_out[-800:])
-    assert "Detected vehicle 1:1" in out
-    assert "DO_SET_MODE: ACCEPTED" in out and "COMPONENT_ARM_DISARM: ACCEPTED" in out
-    assert "ARMED" in out
-    assert "mode ALT_HOLD  armed True" in sim_out
+        sim.wait(timeout=10)
+    print(out.text[-1500:])
+    print(sim_out.text[-800:])
+    print(f"MAVProxy detected the vehicle {t_hb} s after starting")
+    assert t_hb is not None and t_sim is not None

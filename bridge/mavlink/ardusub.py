@@ -6,6 +6,14 @@ and mode changes confirmed by COMMAND_ACK and by the next heartbeat. Velocity go
 setpoints or ALT_HOLD sticks depending on the vehicle's mode (``shared/ARDUSUB.md``). Nothing but
 heartbeats is sent unless the autopilot was heard within ``link_timeout_s``. A URL ending in
 ``.tlog`` replays a recording through the same receive path, read-only, on the log's clock.
+
+Link state has one source of truth, ``_update_link``: every reader (``status()``, the sender
+thread at ``keepalive_hz``, each received message) runs the same transition, so a loss that
+``status()`` shows is always counted and reported, and the first message after a loss brings
+the link back at once. UDP sockets are never reopened: a datagram socket cannot die, and a new
+one would have a new local port while the vehicle (mavlink-router, ArduSub's UDP server) keeps
+replying to the address it last heard from. TCP and serial connections are reopened every
+``reconnect_period_s`` while lost, and announce themselves with a heartbeat at once.
 """
 
 from __future__ import annotations
@@ -59,6 +67,12 @@ _RESULTS = {
 }
 
 
+def reopens_on_loss(url: str) -> bool:
+    """Whether a lost link on ``url`` is reopened (TCP, serial) or kept open (UDP, logs)."""
+    scheme = url.split(":", 1)[0].lower()
+    return not (scheme.startswith("udp") or url.lower().endswith(".tlog"))
+
+
 def open_connection(url: str, cfg: MavlinkConfig, key: bytes | None) -> Any:
     """A pymavlink connection for ``url`` with our GCS identity (and signing, if a key)."""
     kwargs: dict[str, Any] = {"source_system": cfg.gcs_sysid, "source_component": cfg.gcs_compid}
@@ -106,6 +120,7 @@ class ArduSubLink:
         self._conn: Any = None
         self._cv = threading.Condition()
         self._send_lock = threading.Lock()
+        self._link_lock = threading.RLock()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._acks: dict[int, tuple[int, float]] = {}
@@ -116,6 +131,7 @@ class ArduSubLink:
         self._up = False
         self._ever_up = False
         self._last_reopen = -math.inf
+        self._next_hb = -math.inf
         self._sticks = NEUTRAL
         self._sticks_s = -math.inf
         self._t0 = clock()
@@ -208,7 +224,8 @@ class ArduSubLink:
                     conn.recv_msg() if self.replay else conn.recv_match(blocking=True, timeout=0.05)
                 )
             except Exception:
-                self._n["bad"] += 1
+                if conn is self._conn:  # not the old socket a reopen just closed
+                    self._n["bad"] += 1
                 time.sleep(0.005)
                 continue
             if msg is None:
@@ -233,6 +250,8 @@ class ArduSubLink:
             self._n["rejected"] += 1
             return
         self._last_heard = now
+        if not self._up and self._ever_up:
+            self._update_link(now)
         with self._cv:
             changed = self.telemetry.update(msg, now)
             if kind == "COMMAND_ACK":
@@ -269,12 +288,11 @@ class ArduSubLink:
 
     def _tx_loop(self) -> None:
         period = 1.0 / self.cfg.keepalive_hz
-        next_hb = 0.0
         while not self._stop.is_set():
             now = self._clock()
             self._check_link(now)
-            if now >= next_hb:
-                next_hb = now + self.cfg.heartbeat_period_s
+            if now >= self._next_hb:
+                self._next_hb = now + self.cfg.heartbeat_period_s
                 self._send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))  # GCS, ACTIVE
             if self._heard_recently(now):
                 fresh = now - self._sticks_s <= self.cfg.command_hold_s
@@ -285,41 +303,55 @@ class ArduSubLink:
         x, y, z, r = sticks
         return self._send(mav.MAVLink_manual_control_message(self.cfg.target_sysid, x, y, z, r, 0))
 
+    def _update_link(self, now: float) -> bool:
+        """Run the up/down transition for ``now``; the one place link state changes.
+
+        Returns:
+            Whether the link is up after the transition.
+        """
+        with self._link_lock:
+            heard = self._heard_recently(now)
+            if self._up and not heard:
+                self._up = False
+                self._n["losses"] += 1
+                log.warning(
+                    "%s: link lost: autopilot unheard for %.2f s", self.url, now - self._last_heard
+                )
+                if self._on_link is not None:
+                    self._on_link(False)
+            elif not self._up and heard and self._ever_up:
+                self._up = True
+                self._n["reconnects"] += 1
+                log.warning("%s: link back after %d loss(es)", self.url, self._n["losses"])
+                self.request_intervals()
+                if self._on_link is not None:
+                    self._on_link(True)
+            return self._up
+
     def _check_link(self, now: float) -> None:
-        heard = self._heard_recently(now)
-        if self._up and not heard:
-            self._up = False
-            self._n["losses"] += 1
-            log.warning(
-                "%s: link lost: autopilot unheard for %.2f s", self.url, now - self._last_heard
-            )
-            if self._on_link is not None:
-                self._on_link(False)
-        elif not self._up and heard and self._ever_up:
-            self._up = True
-            self._n["reconnects"] += 1
-            log.warning("%s: link back after %d loss(es)", self.url, self._n["losses"])
-            self.request_intervals()
-            if self._on_link is not None:
-                self._on_link(True)
+        up = self._update_link(now)
         if (
-            not self._up
+            not up
             and self._ever_up
+            and reopens_on_loss(self.url)
             and now - self._last_reopen >= self.cfg.reconnect_period_s
         ):
             self._last_reopen = now
-            self._reopen()
+            if self._reopen():
+                self._next_hb = -math.inf  # announce the new connection at once
 
-    def _reopen(self) -> None:
+    def _reopen(self) -> bool:
         with self._send_lock:
             old, self._conn = self._conn, None
             if old is not None:
                 old.close()
             try:
                 self._conn = open_connection(self.url, self.cfg, self._key)
-                self._n["reopens"] += 1
             except OSError as exc:
                 log.info("%s: reopen failed (%s); retrying", self.url, exc)
+                return False
+            self._n["reopens"] += 1
+            return True
 
     def request_intervals(self, rate_hz: float | None = None) -> None:
         """Ask for every telemetry message at ``rate_hz`` (default: config telemetry_hz)."""
@@ -561,11 +593,13 @@ class ArduSubLink:
         return self.autopilot_version
 
     def status(self) -> LinkStatus:
-        """Link health counters."""
+        """Link health counters; ``up`` is the same state ``on_link`` reports."""
+        now = self.now()
+        up = self._update_link(now) if self._ever_up else self._heard_recently(now)
         n = self._n
         return LinkStatus(
             self.url,
-            self._heard_recently(self.now()),
+            up,
             self._last_heard,
             n["losses"],
             n["reconnects"],

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import socket
 import threading
 import time
@@ -46,36 +47,75 @@ class _TcpServer(mavutil.mavtcpin):  # type: ignore[misc]
 
 
 class _UdpServer(mavutil.mavudp):  # type: ignore[misc]
-    """pymavlink's udpin, but one unreachable GCS address does not starve the others.
+    """pymavlink's udpin, with the reply addressing of a real vehicle's UDP server.
 
-    pymavlink stops at the first socket error while looping over its clients; a GCS that
-    reopened its socket on a new port then never hears back. Send to each address separately.
+    Replies go to every address heard within ``peer_timeout_s`` and always to the one heard
+    last (``latest_only``: to that one alone, as mavlink-router's server endpoint and
+    ArduPilot's UDP server do). pymavlink's own ``write`` stops at the first socket error and,
+    with a client timeout, may drop the live client and keep a dead one; here each address is
+    sent to separately and only addresses older than the timeout are forgotten.
     """
 
-    def write(self, buf: bytes) -> None:
-        now = time.time()
-        for addr in list(self.clients):
-            if len(self.clients) > 1 and self.clients_last_alive.get(addr, 0.0) + 1.0 < now:
+    def __init__(
+        self, device: str, peer_timeout_s: float = 3.0, latest_only: bool = False, **kw: Any
+    ) -> None:
+        super().__init__(device, input=True, **kw)
+        self.peer_timeout_s = peer_timeout_s
+        self.latest_only = latest_only
+        self.latest: tuple[str, int] | None = None
+
+    def recv(self, n: int | None = None) -> Any:
+        try:
+            data, addr = self.port.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+        except OSError as exc:
+            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                return ""
+            raise
+        self.latest = addr
+        self.clients.add(addr)
+        self.clients_last_alive[addr] = time.monotonic()
+        return data
+
+    def peers(self) -> list[tuple[str, int]]:
+        """The addresses replies go to now (forgetting those silent past the timeout)."""
+        if self.latest is None:
+            return []
+        if self.latest_only:
+            return [self.latest]
+        cutoff = time.monotonic() - self.peer_timeout_s
+        for addr in [a for a in self.clients if a != self.latest]:
+            if self.clients_last_alive.get(addr, -math.inf) < cutoff:
                 self.clients.discard(addr)
                 self.clients_last_alive.pop(addr, None)
-                continue
+        return [self.latest, *(a for a in self.clients if a != self.latest)]
+
+    def write(self, buf: bytes) -> None:
+        for addr in self.peers():
             with contextlib.suppress(OSError):
                 self.port.sendto(buf, addr)
 
 
 def open_endpoint(
-    url: str, sysid: int = 1, compid: int = 1, signing_key: bytes | None = None
+    url: str,
+    sysid: int = 1,
+    compid: int = 1,
+    signing_key: bytes | None = None,
+    udp_latest_only: bool = False,
 ) -> Any:
     """Open the autopilot's side of a link: ``udpin:``/``udpout:``/``tcpin:``/``tcp:`` URLs.
 
     Port 0 binds a free port (read it back with ``bound_port``). With ``signing_key`` (32
-    bytes) outgoing messages are signed and unsigned or badly signed ones are dropped.
+    bytes) outgoing messages are signed and unsigned or badly signed ones are dropped. With
+    ``udp_latest_only`` a ``udpin:`` endpoint replies only to the address it heard last.
     """
     if url.startswith("tcpin:"):
         conn = _TcpServer(url[len("tcpin:") :], source_system=sysid, source_component=compid)
     elif url.startswith("udpin:"):
         conn = _UdpServer(
-            url[len("udpin:") :], input=True, source_system=sysid, source_component=compid
+            url[len("udpin:") :],
+            latest_only=udp_latest_only,
+            source_system=sysid,
+            source_component=compid,
         )
     else:
         conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
@@ -190,16 +230,18 @@ def start_sim_autopilot(
     start_position_m: FloatArray | None = None,
     signing_key: bytes | None = None,
     rate_hz: float = 50.0,
+    udp_latest_only: bool = False,
 ) -> AutopilotServer:
     """Start a simulated ArduSub on ``url`` (default: a free UDP port on loopback).
 
     Returns the running server; connect a GCS to ``server.client_url`` and ``stop()`` it after.
+    ``udp_latest_only``: on ``udpin:``, reply only to the address heard last (mavlink-router).
     """
     cfg = config or SimAutopilotConfig()
     if vehicle is None:
         start = np.array([0.0, 0.0, 5.0]) if start_position_m is None else start_position_m
         vehicle = SimVehicle(VehicleDynamicsConfig(), start)
-    conn = open_endpoint(url, cfg.sysid, 1, signing_key)
+    conn = open_endpoint(url, cfg.sysid, 1, signing_key, udp_latest_only)
     ap = SimAutopilot(vehicle, position_estimate, cfg, conn, boot_s=time.monotonic())
     return AutopilotServer(ap, url, rate_hz).start()
 

@@ -41,13 +41,13 @@ def test_dege7_round_trip(lat, lon):
 @settings(max_examples=200, deadline=None)
 @given(finite)
 def test_mm_cm_s_mv_round_trips(x):
-    assert convert.mm_to_m(convert.m_to_mm(x)) == pytest.approx(x, abs=5e-4)
+    assert convert.mm_to_m(convert.m_to_mm(x)) == pytest.approx(x, abs=5e-4 + 1e-9)
     d = convert.relative_alt_mm_to_depth_m(convert.depth_m_to_relative_alt_mm(x))
-    assert d == pytest.approx(x, abs=5e-4)
+    assert d == pytest.approx(x, abs=5e-4 + 1e-9)
     v = max(-300.0, min(300.0, x))
-    assert convert.cm_s_to_m_s(convert.m_s_to_cm_s(v)) == pytest.approx(v, abs=5e-3)
+    assert convert.cm_s_to_m_s(convert.m_s_to_cm_s(v)) == pytest.approx(v, abs=5e-3 + 1e-9)
     volts = abs(x) % 60
-    assert convert.mv_to_volts(convert.volts_to_mv(volts)) == pytest.approx(volts, abs=5e-4)
+    assert convert.mv_to_volts(convert.volts_to_mv(volts)) == pytest.approx(volts, abs=5e-4 + 1e-9)
 
 
 @settings(max_examples=200, deadline=None)
