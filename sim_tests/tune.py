@@ -104,11 +104,11 @@ def _local_pool(todo: Sequence[RunSpec], workers: int) -> Iterator[Outcome]:
         ex.shutdown(wait=True, cancel_futures=True)
 
 
-def _dask(todo: Sequence[RunSpec], scheduler: str) -> Iterator[Outcome]:
+def _dask(todo: Sequence[RunSpec], scheduler: str, timeout_s: float) -> Iterator[Outcome]:
     """Runs on a Dask distributed cluster (workers need this project importable)."""
     dist: Any = importlib.import_module("distributed")  # untyped library
     try:
-        client = dist.Client(scheduler, timeout="15s")
+        client = dist.Client(scheduler, timeout=f"{timeout_s}s")
     except (OSError, TimeoutError) as exc:
         raise ConfigError(
             scheduler, "--scheduler", "a reachable Dask scheduler", str(exc)
@@ -165,6 +165,7 @@ def run_sweep(
     plots: bool = True,
     progress: bool = True,
     on_result: Callable[[RunSpec], None] | None = None,
+    scheduler_timeout_s: float = 15.0,
 ) -> SweepOutcome:
     """Run the missing runs of ``sweep`` into ``out_dir`` and write the summary and plots.
 
@@ -178,6 +179,7 @@ def run_sweep(
         plots: write the PNG plots.
         progress: show a tqdm progress bar.
         on_result: called with each run as its row is appended.
+        scheduler_timeout_s: how long to try to reach the scheduler, s.
     """
     from tqdm import tqdm
 
@@ -192,7 +194,7 @@ def run_sweep(
         else:
             todo.append(spec)
     if scheduler is not None:
-        source: Iterator[Outcome] = _dask(todo, scheduler)
+        source: Iterator[Outcome] = _dask(todo, scheduler, scheduler_timeout_s)
     elif workers == 0 or (workers is None and len(todo) <= 1):
         source = _in_process(todo)
     else:
@@ -316,7 +318,8 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path("runs") / "tune" / sweep.name
         if args.dry_run:
             exp = expand(sweep, args.quick)
-            done = ResultsFile(out / "results.csv", sweep.grid_names).done
+            path = out / "results.csv"
+            done = ResultsFile(path, sweep.grid_names).done if path.exists() else {}
             todo = [s for s in exp.runs if s.key not in done]
             for s in todo:
                 print(f"{s.key} {s.scenario_name} seed {s.seed} {s.duration_s:g} s {_label(s)}")

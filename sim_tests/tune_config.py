@@ -28,6 +28,7 @@ LoopKind = Literal["closed_loop", "open_loop", "closed_loop_unaware"]
 #: Loop kinds that fly the grid; the others are once-per-scenario-and-seed references.
 GRID_LOOPS: tuple[str, ...] = ("closed_loop",)
 KEY_VERSION = 1
+_PLANNER_FIELDS = frozenset(f.name for f in dataclasses.fields(PlannerConfig))
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,6 +171,9 @@ def sweep_from_mapping(data: Any, source: str = "<sweep>") -> SweepConfig:
             raise ConfigError(source, "grid", "a mapping of planner field to a list", f.grid)
         for name, values in f.grid.items():
             path = f"grid.{name}"
+            if name not in _PLANNER_FIELDS:
+                known = ", ".join(sorted(_PLANNER_FIELDS))
+                raise ConfigError(source, path, f"one of the known keys {known}", name)
             if not isinstance(values, list) or not values:
                 raise ConfigError(source, path, "a non-empty list of values", values)
             conv = tuple(

@@ -1,0 +1,336 @@
+"""fishaware tune: Pareto marking, sweep-file errors, resume, local processes and a Dask cluster."""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from fishaware.cli import main as cli_main
+from fishaware.config import ConfigError
+from sim_tests.tune import format_summary, run_sweep
+from sim_tests.tune_config import expand, load_sweep, planner_config, sweep_from_mapping
+from sim_tests.tune_results import pareto_mask, summarise
+
+# ---------------------------------------------------------------- Pareto (known answers)
+
+
+def test_pareto_mask_known_answer():
+    # columns: task time (min), startle events (min), time below standoff (min), clearance (max)
+    table = {
+        "A": (100.0, 0.0, 0.00, 3.0),  # front
+        "B": (80.0, 2.0, 0.10, 2.0),  # front: fastest
+        "C": (120.0, 1.0, 0.05, 2.5),  # dominated by A in every objective
+        "D": (100.0, 0.0, 0.00, 3.0),  # tie with A: both on the front
+        "E": (150.0, 0.0, 0.00, 4.0),  # front: best clearance
+        "F": (90.0, 3.0, 0.20, 1.5),  # dominated by B
+        "G": (math.nan, 0.0, 0.00, 5.0),  # NaN time is the worst time; still best clearance
+        "H": (100.0, 0.0, 0.00, 2.9),  # equal to A except clearance: dominated
+    }
+    mask = pareto_mask(np.array(list(table.values())), [False, False, False, True])
+    front = [k for k, on in zip(table, mask, strict=True) if on]
+    print("front:", front)
+    assert front == ["A", "B", "D", "E", "G"]
+    # single objective: only the minimum (and its ties) survive
+    assert pareto_mask(np.array([[3.0], [1.0], [1.0], [2.0]]), [False]).tolist() == [
+        False, True, True, False,
+    ]  # fmt: skip
+    with pytest.raises(ValueError, match=r"expected \(n, 4\)"):
+        pareto_mask(np.zeros((3, 2)), [False] * 4)
+
+
+def _row(cid, scenario, seed, tt, startle, below, clear, loop="closed_loop", k=3.8):
+    return {
+        "key": f"{cid}-{scenario}-{seed}",
+        "config_id": cid,
+        "loop": loop,
+        "scenario": scenario,
+        "seed": str(seed),
+        "standoff_body_lengths": "" if loop == "open_loop" else repr(k),
+        "task_time_s": repr(tt),
+        "task_time_estimated": "false",
+        "mission_complete": "true",
+        "task_progress": "1.0",
+        "startle_events": str(startle),
+        "time_below_standoff_fraction": repr(below),
+        "min_clearance_body_lengths": "" if clear is None else repr(clear),
+    }
+
+
+def test_summarise_aggregates_per_scope_and_marks_front():
+    rows = [
+        # config a: slow and gentle
+        _row("a", "s1", 0, 100.0, 0, 0.00, 3.0, k=5.0),
+        _row("a", "s1", 1, 110.0, 0, 0.02, 2.5, k=5.0),
+        _row("a", "s2", 0, 60.0, 1, 0.00, None, k=5.0),  # no fish near: clearance unbounded
+        # config b: faster, disturbs more
+        _row("b", "s1", 0, 80.0, 2, 0.10, 2.0, k=3.0),
+        _row("b", "s1", 1, 84.0, 4, 0.20, 1.2, k=3.0),
+        _row("b", "s2", 0, 50.0, 1, 0.05, 4.0, k=3.0),
+        # config c: worse than a in everything in s1
+        _row("c", "s1", 0, 130.0, 1, 0.05, 2.0, k=4.0),
+        _row("c", "s1", 1, 130.0, 1, 0.05, 2.0, k=4.0),
+        # open-loop reference in s1 only: fastest, many startles
+        _row("o", "s1", 0, 70.0, 9, 0.70, 0.5, loop="open_loop"),
+    ]
+    summary = summarise(rows, ["a", "b", "c", "o"], ["standoff_body_lengths"])
+    got = {(s.scope, s.config_id): s for s in summary}
+    print(format_summary(summary))
+    print(format_summary(summary, "s1"))
+    a1 = got[("s1", "a")]
+    assert a1.runs == 2 and a1.n == 1 and a1.params == {"standoff_body_lengths": 5.0}
+    assert a1.values["task_time_s_mean"] == pytest.approx(105.0)
+    assert a1.values["time_below_standoff_fraction_mean"] == pytest.approx(0.01)
+    assert a1.values["min_clearance_body_lengths_min"] == pytest.approx(2.5)  # the worst run
+    assert got[("s2", "a")].values["min_clearance_body_lengths_min"] == math.inf
+    assert got[("all", "b")].values["startle_events_mean"] == pytest.approx(7 / 3)
+    assert got[("all", "b")].values["min_clearance_body_lengths_min"] == pytest.approx(1.2)
+    assert got[("s1", "o")].params == {}
+    # s1: a (gentle), b (faster) and the open loop (fastest) are non-dominated; c is not
+    front_s1 = sorted(s.config_id for s in summary if s.scope == "s1" and s.pareto)
+    assert front_s1 == ["a", "b", "o"]
+    # s2: a is slower than b but never below the standoff and has no fish near: both on it
+    front_s2 = sorted(s.config_id for s in summary if s.scope == "s2" and s.pareto)
+    assert front_s2 == ["a", "b"]
+    assert [s.scope for s in summary][-1] == "all"
+
+
+# ---------------------------------------------------------------- sweep-file errors
+
+
+def _write(tmp_path: Path, data: object, name: str = "sweep.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data) if not isinstance(data, str) else data)
+    return p
+
+
+@pytest.mark.parametrize(
+    ("data", "key_path", "expected", "found"),
+    [
+        ({"grid": {"k_bl": [3.0]}}, "grid.k_bl", "one of the known keys", "k_bl"),
+        ({"grid": {"standoff_body_lengths": [3.0, 60.0]}},
+         "grid.standoff_body_lengths[1]", "[0.0, 50.0]", 60.0),
+        ({"grid": {"standoff_body_lengths": 3.8}}, "grid.standoff_body_lengths",
+         "a non-empty list", 3.8),
+        ({"grid": {"max_fish": [10, 2.5]}}, "grid.max_fish[1]", "an integer", 2.5),
+        ({"grid": {"standoff_body_lengths": [3.0, 3.0]}}, "grid.standoff_body_lengths",
+         "distinct values", 3.0),
+        ({"seeds": [0, -1]}, "seeds", "[0", -1),
+        ({"seeds": []}, "seeds", "a non-empty list", []),
+        ({"loop": "closed"}, "loop[0]", "'open_loop'", "closed"),
+        ({"scenarios": ["no_such_scenario"]}, "scenarios[0]", "a loadable scenario",
+         "no_such_scenario"),
+        ({"duration": 10}, "duration", "one of the known keys", "duration"),
+        ({"planner": {"standoff_body_lengths": 3.0}, "grid": {"standoff_body_lengths": [3.0]}},
+         "planner.standoff_body_lengths", "not also swept", "standoff_body_lengths"),
+        ({"planner": {"slowdown_flee_gain": 2.0}}, "planner.slowdown_flee_gain", "[0.0, 1.0]", 2.0),
+    ],
+)  # fmt: skip
+def test_sweep_file_errors_name_file_key_expected_found(tmp_path, data, key_path, expected, found):
+    path = _write(tmp_path, data)
+    with pytest.raises(ConfigError) as err:
+        load_sweep(path)
+    e = err.value
+    print(e)
+    assert e.source == str(path)
+    assert e.key_path == key_path
+    assert expected in e.expected
+    assert e.found == found
+
+
+def test_cli_reports_config_errors_with_status_2(tmp_path, capsys):
+    path = _write(tmp_path, "grid: {standoff_body_lengths: [3.0, -1.0]}\n")
+    assert cli_main(["tune", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    print(err)
+    assert str(path) in err and "grid.standoff_body_lengths[1]" in err and "-1.0" in err
+    bad_yaml = _write(tmp_path, "grid: [unclosed\n", "bad.yaml")
+    assert cli_main(["tune", str(bad_yaml)]) == 2
+    assert "valid YAML" in capsys.readouterr().err
+    assert cli_main(["tune", str(path), "--workers", "-1"]) == 2
+
+
+def test_grid_expansion_keys_and_invalid_combinations():
+    sweep = sweep_from_mapping(
+        {
+            "scenarios": ["net_inspection", "transit"],
+            "seeds": [0, 1],
+            "loop": ["closed_loop", "open_loop"],
+            "grid": {"standoff_body_lengths": [1.5, 3.8], "hard_min_body_lengths": [1.0, 2.0]},
+            "planner": {"max_speed_horizontal_m_s": 0.4},
+        },
+        "inline",
+    )
+    exp = expand(sweep)
+    # (1.5, 2.0) breaks hard_min <= k_BL: 3 grid points x 2 scenarios x 2 seeds + 4 open loop
+    assert len(exp.skipped) == 1 and dict(exp.skipped[0][0]) == {
+        "standoff_body_lengths": 1.5, "hard_min_body_lengths": 2.0,
+    }  # fmt: skip
+    assert "hard_min_body_lengths" in exp.skipped[0][1]
+    assert len(exp.runs) == 3 * 2 * 2 + 2 * 2
+    assert len({r.key for r in exp.runs}) == len(exp.runs)
+    assert len({r.config_id for r in exp.runs}) == 3 + 1
+    closed = [r for r in exp.runs if r.loop == "closed_loop"]
+    cfg = planner_config(closed[-1].planner)
+    assert (cfg.standoff_body_lengths, cfg.hard_min_body_lengths) == (3.8, 2.0)
+    assert cfg.max_speed_horizontal_m_s == 0.4
+    # the key is the run's inputs: the same run from a differently written sweep matches
+    same = sweep_from_mapping(
+        {"scenarios": ["transit"], "seeds": [1],
+         "grid": {"hard_min_body_lengths": [2.0], "standoff_body_lengths": [3.8]},
+         "planner": {"max_speed_horizontal_m_s": 0.4}},
+        "other",
+    )  # fmt: skip
+    (run,) = expand(same).runs
+    assert run.key in {r.key for r in exp.runs}
+    # --quick caps the budget, and a capped run is a different run
+    quick = expand(sweep, quick=True).runs
+    assert {r.duration_s for r in quick} == {20.0}
+    assert not {r.key for r in quick} & {r.key for r in exp.runs}
+    # everything invalid: one error naming the grid
+    with pytest.raises(ConfigError, match="grid"):
+        grid = {"standoff_body_lengths": [1.0], "hard_min_body_lengths": [2.0]}
+        expand(sweep_from_mapping({"grid": grid}, "x"))
+
+
+# ---------------------------------------------------------------- resume (cheap open-loop rows)
+
+
+def _results(out: Path) -> list[dict[str, str]]:
+    with (out / "results.csv").open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_resume_skips_finished_runs_and_survives_a_torn_line(tmp_path, capsys):
+    base = {"name": "resume", "scenarios": ["net_inspection"], "loop": "open_loop",
+            "duration_s": 5.0}  # fmt: skip
+    out = tmp_path / "sweep"
+    half = sweep_from_mapping({**base, "seeds": [0, 1]}, "half")
+    first = run_sweep(half, out, workers=0, plots=False, progress=False)
+    assert len(first.executed) == 2 and first.already_done == []
+    before = (out / "results.csv").read_bytes()
+    # a kill in the middle of an append leaves a torn last line
+    with (out / "results.csv").open("ab") as fh:
+        fh.write(b"deadbeef00000000,x,open_loop,net_insp")
+    full = sweep_from_mapping({**base, "seeds": [0, 1, 2, 3]}, "full")
+    assert cli_main(["tune", "--dry-run", str(_write(tmp_path, {**base, "seeds": [0, 1, 2, 3]})),
+                     "--out", str(out)]) == 0  # fmt: skip
+    dry = capsys.readouterr().out
+    print(dry)
+    assert "4 runs, 2 already in" in dry and "2 to do" in dry
+    t0 = time.perf_counter()
+    second = run_sweep(full, out, workers=0, plots=False, progress=False)
+    print(f"resumed: executed {len(second.executed)}, skipped {len(second.already_done)} "
+          f"in {time.perf_counter() - t0:.1f} s")  # fmt: skip
+    expected = {r.key for r in expand(full).runs if r.seed in (2, 3)}
+    assert set(second.executed) == expected
+    assert set(second.already_done) == set(first.executed)
+    after = (out / "results.csv").read_bytes()
+    assert after.startswith(before)  # earlier results untouched, byte for byte
+    rows = [r for r in _results(out) if r["key"] != "deadbeef00000000"]
+    assert sorted(int(r["seed"]) for r in rows) == [0, 1, 2, 3]
+    for r in rows:
+        assert r["loop"] == "open_loop" and float(r["duration_s"]) == pytest.approx(5.0)
+        assert 0.0 < float(r["task_progress"]) < 1.0
+    # a third run has nothing to do
+    third = run_sweep(full, out, workers=0, plots=False, progress=False)
+    assert third.executed == [] and len(third.already_done) == 4
+    assert (out / "results.csv").read_bytes() == after
+    # a sweep over another parameter may not append to this file
+    other = sweep_from_mapping({**base, "loop": "closed_loop", "seeds": [0],
+                                "grid": {"slowdown_flee_gain": [0.2]}}, "other")  # fmt: skip
+    with pytest.raises(ConfigError, match="adds slowdown_flee_gain"):
+        run_sweep(other, out, workers=0, plots=False, progress=False)
+
+
+# ---------------------------------------------------------------- the closed loop, both executors
+
+_TINY = {
+    "name": "tiny",
+    "scenarios": ["net_inspection"],
+    "seeds": [0],
+    "duration_s": 10.0,
+    "rate": 20.0,
+}
+
+
+def _check_closed_rows(rows: list[dict[str, str]], ks: set[float]) -> None:
+    closed = [r for r in rows if r["loop"] == "closed_loop"]
+    assert {float(r["standoff_body_lengths"]) for r in closed} == ks
+    for r in closed:
+        print({c: r[c] for c in ("standoff_body_lengths", "task_time_s", "task_progress",
+                                 "startle_events", "time_below_standoff_fraction",
+                                 "min_clearance_body_lengths", "command_rate_hz",
+                                 "wall_time_s")})  # fmt: skip
+        assert float(r["duration_s"]) >= 10.0
+        assert float(r["command_rate_hz"]) == pytest.approx(10.0, rel=0.1)  # the runtime ran
+        assert float(r["min_clearance_body_lengths"]) >= 1.0  # never through the hard minimum
+        assert r["task_time_estimated"] == "true"  # a 10 s budget cannot finish a transect
+        progress, tt = float(r["task_progress"]), float(r["task_time_s"])
+        if progress > 0:  # extrapolated at the run's mean pace
+            assert tt == pytest.approx(float(r["duration_s"]) / progress)
+        else:  # held off by fish all along: no pace to extrapolate
+            assert tt == math.inf
+
+
+@pytest.mark.sil
+@pytest.mark.slow
+def test_local_processes_half_then_full_grid(tmp_path):
+    out = tmp_path / "tiny"
+    half = sweep_from_mapping({**_TINY, "grid": {"standoff_body_lengths": [3.0]}}, "half")
+    t0 = time.perf_counter()
+    first = run_sweep(half, out, workers=2, progress=False, plots=False)
+    t1 = time.perf_counter()
+    assert len(first.executed) == 1
+    full = sweep_from_mapping(
+        {**_TINY, "loop": ["closed_loop", "open_loop"],
+         "grid": {"standoff_body_lengths": [3.0, 5.0]}}, "full",
+    )  # fmt: skip
+    second = run_sweep(full, out, workers=2, progress=False, plots=True)
+    t2 = time.perf_counter()
+    print(f"half grid {t1 - t0:.1f} s, rest of the grid (2 runs on 2 processes) {t2 - t1:.1f} s")
+    assert second.already_done == first.executed
+    by_key = {r.key: r for r in expand(full).runs}
+    assert {(by_key[k].loop, by_key[k].params) for k in second.executed} == {
+        ("closed_loop", (("standoff_body_lengths", 5.0),)), ("open_loop", None),
+    }  # fmt: skip
+    rows = _results(out)
+    assert len(rows) == 3 and rows[0]["key"] == first.executed[0]
+    _check_closed_rows(rows, {3.0, 5.0})
+    summary = (out / "summary.csv").read_text()
+    print(summary)
+    assert sum(1 for s in second.summary if s.scope == "all") == 3
+    assert any(s.pareto for s in second.summary if s.scope == "all")
+    png = out / "tradeoff.png"
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.sil
+@pytest.mark.slow
+def test_dask_local_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    sweep = sweep_from_mapping({**_TINY, "grid": {"standoff_body_lengths": [3.0, 5.0]}}, "dask")
+    t0 = time.perf_counter()
+    with distributed.LocalCluster(
+        processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1",
+        dashboard_address=None, scheduler_port=0,
+    ) as cluster:  # fmt: skip
+        t1 = time.perf_counter()
+        out = run_sweep(sweep, tmp_path / "d", scheduler=cluster.scheduler_address,
+                        progress=False, plots=False)  # fmt: skip
+    t2 = time.perf_counter()
+    print(f"cluster start {t1 - t0:.1f} s, 2 runs {t2 - t1:.1f} s")
+    assert out.failed == [] and len(out.executed) == 2
+    _check_closed_rows(_results(tmp_path / "d"), {3.0, 5.0})
+
+
+def test_unreachable_scheduler_is_a_config_error(tmp_path):
+    sweep = sweep_from_mapping({**_TINY, "grid": {"standoff_body_lengths": [3.0]}}, "x")
+    with pytest.raises(ConfigError, match="reachable Dask scheduler"):
+        run_sweep(sweep, tmp_path / "u", scheduler="tcp://127.0.0.1:1", progress=False,
+                  scheduler_timeout_s=1.0)  # fmt: skip
