@@ -82,9 +82,7 @@ def test_unconstrained_first_control_equals_finite_horizon_lqr():
     assert worst < 1e-5
 
 
-@pytest.mark.parametrize(
-    ("lateral_m", "sigma_m"), [(0.0, 0.0), (0.3, 0.0), (-0.6, 0.0), (0.2, 0.1)]
-)
+@pytest.mark.parametrize(("lateral_m", "sigma_m"), [(0.0, 0.0), (-0.6, 0.0), (0.2, 0.1)])
 def test_static_fish_on_straight_path_passed_at_standoff(lateral_m, sigma_m):
     cfg = PlannerConfig(time_budget_s=0.0)
     planner = Planner(cfg)

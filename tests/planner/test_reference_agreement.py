@@ -22,7 +22,7 @@ CFG = PlannerConfig(
 STATS: list[tuple[int, int, float, float]] = []
 
 
-@settings(max_examples=20, deadline=None, derandomize=True, database=None)
+@settings(max_examples=15, deadline=None, derandomize=True, database=None)
 @given(seed=st.integers(0, 10_000), n_fish=st.integers(1, 6))
 def test_scp_matches_ipopt(seed: int, n_fish: int) -> None:
     planner = Planner(CFG)

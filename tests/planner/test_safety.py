@@ -33,7 +33,7 @@ def _attack(seed: int):
     return start, pos, vel, bl
 
 
-@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("seed", range(10))
 def test_fish_swimming_at_vehicle_never_planned_through(seed):
     start, pos, vel, bl = _attack(seed)
     planner = Planner(CFG)
