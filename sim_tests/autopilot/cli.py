@@ -1,21 +1,28 @@
-"""``fishaware sim-autopilot``: a simulated ArduSub on a socket, in real time, for any GCS."""
+"""``fishaware sim-autopilot``: a simulated ArduSub on a socket, in real time, for any GCS.
+
+Without ``--scenario`` the vehicle floats alone at 5 m depth. With one (a shipped name or a
+YAML file, loaded by ``sim_tests.scenario.load_scenario``) the autopilot flies that scenario's
+vehicle from its start pose in its world, whose fish and current advance in real time too.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fishaware.config import ConfigError
 from sim_tests.autopilot.config import SimAutopilotConfig
 from sim_tests.autopilot.server import read_signing_key, start_sim_autopilot
 
-# Built-in starting conditions (the simulator's scenario files are not wired here yet).
-PRESETS: dict[str, tuple[bool, tuple[float, float, float]]] = {
-    "default": (True, (0.0, 0.0, 5.0)),
-    "dvl": (True, (0.0, 0.0, 5.0)),
-    "no_position": (False, (0.0, 0.0, 5.0)),
-}
+if TYPE_CHECKING:
+    from sim_tests.world import World
+
+BARE_START_M = (0.0, 0.0, 5.0)
+"""Where the vehicle starts without a scenario (north, east, down), m."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,9 +34,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--scenario",
-        default="default",
-        choices=sorted(PRESETS),
-        help="starting condition: with a position estimate (DVL) or without",
+        help="simulator scenario (a shipped name, e.g. net_inspection, or a YAML file): fly "
+        "its vehicle in its pen, fish and current; default: a bare vehicle at 5 m depth",
+    )
+    parser.add_argument(
+        "--seed", type=int, help="random seed of the scenario's world (default: the scenario's)"
+    )
+    parser.add_argument(
+        "--position",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the vehicle has a position estimate (DVL/USBL: GUIDED, POSHOLD, "
+        "LOCAL_POSITION_NED); --no-position: depth only (ALT_HOLD + MANUAL_CONTROL)",
+    )
+    parser.add_argument(
+        "--udp-latest-only",
+        action="store_true",
+        help="udpin: reply only to the address heard last (as mavlink-router does)",
     )
     parser.add_argument(
         "--release",
@@ -42,17 +63,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--status-period-s", type=float, default=5.0, help="status line period")
 
 
+def _world(args: argparse.Namespace) -> tuple[World, str]:
+    from sim_tests.scenario import load_scenario
+    from sim_tests.world import World
+
+    cfg = load_scenario(args.scenario)
+    seed = cfg.seed if args.seed is None else args.seed
+    world = World(cfg, seed)
+    return world, (
+        f"scenario {cfg.name} (seed {seed}): {cfg.school.n_fish} fish, pen radius "
+        f"{cfg.pen.radius_m:g} m"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Serve until interrupted (or ``--duration-s``); prints a status line periodically."""
-    position, start = PRESETS[args.scenario]
     key = read_signing_key(args.signing_key) if args.signing_key else None
     cfg = SimAutopilotConfig(release=args.release)
+    world: World | None = None
+    what = "bare vehicle"
+    if args.scenario:
+        try:
+            world, what = _world(args)
+        except ConfigError as exc:
+            print(f"sim-autopilot: {exc}")
+            return 2
+    start = None if world is not None else np.array(BARE_START_M)
     server = start_sim_autopilot(
-        position, args.url, cfg, start_position_m=np.array(start), signing_key=key
+        args.position,
+        args.url,
+        cfg,
+        start_position_m=start,
+        signing_key=key,
+        udp_latest_only=args.udp_latest_only,
+        world=world,
     )
     print(
-        f"simulated ArduSub on {server.url} (GCS connects to {server.client_url}); "
-        f"position estimate: {'yes' if position else 'no'}",
+        f"simulated ArduSub on {server.url} (GCS connects to {server.client_url}); {what}; "
+        f"position estimate: {'yes' if args.position else 'no'}",
         flush=True,
     )
     t0 = time.monotonic()
@@ -63,16 +111,26 @@ def run(args: argparse.Namespace) -> int:
             if time.monotonic() < next_status:
                 continue
             next_status += args.status_period_s
-            s = server.snapshot()
-            p = s["position_m"]
-            print(
-                f"t={time.monotonic() - t0:6.1f} s mode {s['mode']:<9} armed {s['armed']!s:<5} "
-                f"NED ({p[0]:+.2f}, {p[1]:+.2f}, {p[2]:+.2f}) m "
-                f"yaw {np.degrees(s['yaw_rad']):+.0f} deg",
-                flush=True,
-            )
+            print(_status_line(server.snapshot(), time.monotonic() - t0), flush=True)
     except KeyboardInterrupt:
         pass
     finally:
         server.stop()
     return 0
+
+
+def _status_line(s: dict[str, Any], t_s: float) -> str:
+    p = np.asarray(s["position_m"])
+    line = (
+        f"t={t_s:6.1f} s mode {s['mode']:<9} armed {s['armed']!s:<5} "
+        f"NED ({p[0]:+.2f}, {p[1]:+.2f}, {p[2]:+.2f}) m "
+        f"yaw {math.degrees(float(s['yaw_rad'])):+.0f} deg"
+    )
+    if s.get("world_t_s") is not None:
+        c = np.asarray(s["current_m_s"])
+        line += (
+            f" | world t={float(s['world_t_s']):.1f} s, nearest fish "
+            f"{float(s['nearest_fish_m']):.2f} m, current "
+            f"({c[0]:+.2f}, {c[1]:+.2f}) m/s"
+        )
+    return line

@@ -15,7 +15,7 @@ import threading
 import time
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pymavlink import mavutil
@@ -24,6 +24,9 @@ from fishaware.frames import FloatArray
 from sim_tests.autopilot.config import SimAutopilotConfig
 from sim_tests.autopilot.endpoint import SimAutopilot
 from sim_tests.vehicle import SimVehicle, VehicleDynamicsConfig
+
+if TYPE_CHECKING:
+    from sim_tests.world import World
 
 
 class _TcpServer(mavutil.mavtcpin):  # type: ignore[misc]
@@ -131,7 +134,11 @@ def bound_port(conn: Any) -> int:
 
 
 class AutopilotServer:
-    """A ``SimAutopilot`` stepped in real time on its own thread.
+    """A ``SimAutopilot`` stepped in real time on its own thread (and its world, if any).
+
+    With a ``world`` (whose ``vehicle`` the autopilot drives), each step moves the vehicle and
+    then, every scenario ``dt_s``, ``world.step_environment``: fish and current advance in real
+    time too, in the same order as the closed-loop simulation.
 
     Attributes:
         autopilot: the served autopilot (touch it only under ``lock`` while running).
@@ -140,9 +147,19 @@ class AutopilotServer:
         lock: held during every step.
     """
 
-    def __init__(self, autopilot: SimAutopilot, url: str, rate_hz: float = 50.0) -> None:
+    def __init__(
+        self,
+        autopilot: SimAutopilot,
+        url: str,
+        rate_hz: float = 50.0,
+        world: World | None = None,
+    ) -> None:
+        if world is not None and world.vehicle is not autopilot.vehicle:
+            raise ValueError("AutopilotServer: the autopilot must drive world.vehicle")
         self.autopilot = autopilot
+        self.world = world
         self.rate_hz = rate_hz
+        self.overruns = 0
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self._paused = threading.Event()
@@ -167,13 +184,22 @@ class AutopilotServer:
     def _run(self) -> None:
         period = 1.0 / self.rate_hz
         last = time.monotonic()
+        env_due_s = 0.0
         while not self._stop.is_set():
             now = time.monotonic()
             if not self._paused.is_set():
+                dt = min(now - last, 0.2)
                 with self.lock:
-                    self.autopilot.step(now, min(now - last, 0.2))
+                    self.autopilot.step(now, dt)
+                    if self.world is not None:
+                        env_due_s += dt
+                        if env_due_s + 1e-9 >= self.world.cfg.dt_s:
+                            self.world.step_environment(env_due_s)
+                            env_due_s = 0.0
             last = now
-            time.sleep(max(0.0, period - (time.monotonic() - now)))
+            spare = period - (time.monotonic() - now)
+            self.overruns += spare < 0.0
+            time.sleep(max(0.0, spare))
 
     def pause(self) -> None:
         """Stop stepping and answering (as a frozen or unplugged vehicle would)."""
@@ -200,6 +226,9 @@ class AutopilotServer:
                 "counters": dict(ap.counters),
                 "events": list(ap.events),
                 "now_s": ap.now_s,
+                "world_t_s": None if self.world is None else self.world.t_s,
+                "nearest_fish_m": None if self.world is None else _nearest_fish_m(self.world),
+                "current_m_s": ap.vehicle.current_m_s.copy(),
             }
 
     def stop(self) -> None:
@@ -222,6 +251,13 @@ class AutopilotServer:
         self.stop()
 
 
+def _nearest_fish_m(world: World) -> float:
+    centres = world.school.centre_m
+    if len(centres) == 0:
+        return math.inf
+    return float(np.min(np.linalg.norm(centres - world.vehicle.position_m, axis=1)))
+
+
 def start_sim_autopilot(
     position_estimate: bool = True,
     url: str = "udpin:127.0.0.1:0",
@@ -231,19 +267,25 @@ def start_sim_autopilot(
     signing_key: bytes | None = None,
     rate_hz: float = 50.0,
     udp_latest_only: bool = False,
+    world: World | None = None,
 ) -> AutopilotServer:
     """Start a simulated ArduSub on ``url`` (default: a free UDP port on loopback).
 
     Returns the running server; connect a GCS to ``server.client_url`` and ``stop()`` it after.
     ``udp_latest_only``: on ``udpin:``, reply only to the address heard last (mavlink-router).
+    ``world``: fly ``world.vehicle`` and step the world's fish and current in real time too.
     """
     cfg = config or SimAutopilotConfig()
+    if world is not None:
+        if vehicle is not None or start_position_m is not None:
+            raise ValueError("start_sim_autopilot: give a world or a vehicle/start, not both")
+        vehicle = world.vehicle
     if vehicle is None:
         start = np.array([0.0, 0.0, 5.0]) if start_position_m is None else start_position_m
         vehicle = SimVehicle(VehicleDynamicsConfig(), start)
     conn = open_endpoint(url, cfg.sysid, 1, signing_key, udp_latest_only)
     ap = SimAutopilot(vehicle, position_estimate, cfg, conn, boot_s=time.monotonic())
-    return AutopilotServer(ap, url, rate_hz).start()
+    return AutopilotServer(ap, url, rate_hz, world).start()
 
 
 def read_signing_key(path: str | Path) -> bytes:
