@@ -468,7 +468,11 @@ class MavlinkBridgeNode(Node):
 
 
 class AnnotatedImageNode(Node):
-    """The paper's DepthPlotter: the left image with each fin's position and range drawn."""
+    """The paper's DepthPlotter: the left image with each fin's id and 3D position drawn.
+
+    Pairs each left image with the observations of the same stamp (either may come first) and
+    publishes the annotated copy; needs the left ``camera_info`` for the projection.
+    """
 
     def __init__(self, name: str = "annotated_image") -> None:
         super().__init__(name)
@@ -516,15 +520,33 @@ class AnnotatedImageNode(Node):
         self.health.stats.record(time.perf_counter() - t0)
 
 
+#: Colour of the annotations (BGR yellow; a camera image rarely has pure B = 0, G = R = 255).
+ANNOTATION_BGR = (0, 255, 255)
+
+
 def annotate(img: np.ndarray, obs: FishObservations, K: np.ndarray) -> np.ndarray:
-    """Draw each fin (rectified projection with ``K``) and its range in metres onto ``img``."""
+    """Draw each fin onto ``img``: a ring at its projection, its 2D id and 3D position.
+
+    The label is ``#id x, y, z m`` in the left optical frame (x right, y down, z forward), the
+    paper's DepthPlotter overlay. Fins behind the camera or not finite are skipped.
+
+    Args:
+        img: (H, W, 3) BGR image, drawn on in place.
+        obs: the observations of this image.
+        K: (3, 3) projection of the left camera (camera_info ``P[:, :3]``).
+
+    Returns:
+        ``img``.
+    """
     scale = max(1, img.shape[1] // 640)
-    for p in obs.position_m:
+    for p, tid in zip(obs.position_m, obs.track_id, strict=True):
         if not np.all(np.isfinite(p)) or p[2] <= 0:
             continue
         u, v, w = K @ p
         c = (round(float(u / w)), round(float(v / w)))
-        cv2.circle(img, c, 6 * scale, (0, 255, 255), 2 * scale)
-        cv2.putText(img, f"{np.linalg.norm(p):.2f} m", (c[0] + 8 * scale, c[1]),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 255, 255), scale)  # fmt: skip
+        cv2.circle(img, c, 6 * scale, ANNOTATION_BGR, 2 * scale, cv2.LINE_8)
+        text = f"#{int(tid)} {p[0]:+.2f}, {p[1]:+.2f}, {p[2]:.2f} m"
+        org = (c[0] + 10 * scale, c[1] + 4 * scale)
+        font = cv2.FONT_HERSHEY_SIMPLEX
+        cv2.putText(img, text, org, font, 0.4 * scale, ANNOTATION_BGR, scale, cv2.LINE_8)
     return img

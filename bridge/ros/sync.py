@@ -27,7 +27,7 @@ class SyncConfig:
         0.001, 0.0, 1.0, "left and right stamps this close are one exposure, s"
     )
     max_wait_s: float = spec(
-        0.2, 0.0, 10.0, "an image whose partner has not come after this is released alone, s"
+        0.5, 0.0, 10.0, "an image whose partner has not come after this is released alone, s"
     )
     max_pending: int = spec(8, 1, 1000, "most unpaired images kept per side")
     process_unpaired_left: bool = spec(

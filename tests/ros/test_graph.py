@@ -36,18 +36,21 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
     from geometry_msgs.msg import TwistStamped
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
-    from sensor_msgs.msg import Image, PointCloud2
+    from sensor_msgs.msg import CameraInfo, Image, PointCloud2
     from visualization_msgs.msg import MarkerArray
 
     from bridge.ros import common, convert
     from bridge.ros.messages import fill_message
+    from bridge.ros.nodes import camera_infos
     from fishaware.rig import StereoRigConfig
+    from perception.calibration import StereoCalibration
 
     rig = StereoRigConfig(image_width_px=WIDTH_PX, image_height_px=HEIGHT_PX)
     f_b = rig.focal_px * rig.baseline_m
     rclpy.init()
     node = Node("test_client")
-    got = {"obs": [], "fish": [], "markers": [], "odom": [], "cmd": []}
+    got = {"obs": [], "fish": [], "markers": [], "odom": [], "cmd": [], "annotated": []}
+    node.create_subscription(Image, common.ANNOTATED, got["annotated"].append, common.IMAGE_QOS)
     node.create_subscription(PointCloud2, common.OBSERVATIONS, got["obs"].append, common.STATE_QOS)
     node.create_subscription(PointCloud2, common.FISH, got["fish"].append, common.STATE_QOS)
     node.create_subscription(MarkerArray, common.FISH_MARKERS, got["markers"].append, common.STATE_QOS)  # fmt: skip  # noqa: E501
@@ -55,6 +58,10 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
     node.create_subscription(TwistStamped, common.CMD_VEL, got["cmd"].append, common.COMMAND_QOS)
     left_pub = node.create_publisher(Image, common.LEFT_IMAGE, common.IMAGE_QOS)
     right_pub = node.create_publisher(Image, common.RIGHT_IMAGE, common.IMAGE_QOS)
+    calib = StereoCalibration.from_rig(rig)
+    info_pub = node.create_publisher(CameraInfo, common.LEFT_INFO, common.INFO_QOS)  # latched
+    info_pub.publish(fill_message(CameraInfo(), camera_infos(calib, 0.0)[0]))
+    disparity = {}
     try:
         t_end = time.monotonic() + 60
         while time.monotonic() < t_end and (
@@ -79,6 +86,7 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
             else:
                 right_pub.publish(fill_message(Image(), convert.image(stamp_s, convert.CAMERA_RIGHT_FRAME, right)))  # fmt: skip  # noqa: E501
             sent[round(stamp_s, 6)] = f_b / d
+            disparity[round(stamp_s, 6)] = d
             t_next = time.monotonic() + 0.1
             while time.monotonic() < t_next:
                 rclpy.spin_once(node, timeout_sec=0.02)
@@ -107,6 +115,28 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
           f"max range error {100 * max(errors):.2f} %")  # fmt: skip
     assert len(stamps) >= 24 - len(dropped) - 1  # dropped right images did not stall the graph
     assert max(errors) < 0.02
+
+    # Annotated images (DepthPlotter): the left image of that stamp with a ring drawn at the
+    # observed fin's projection (the fin is at the image centre) and its label to the right.
+    by_stamp = {round(o.stamp_s, 6): o for o in obs if len(o)}
+    annotated = [
+        m for m in got["annotated"] if round(convert.stamp_to_s(m.header.stamp), 6) in by_stamp
+    ]
+    print(f"annotated images {len(got['annotated'])}, with fish {len(annotated)}")
+    assert len(annotated) >= len(stamps) // 2
+    K = calib.P1[:, :3]
+    for m in annotated:
+        key = round(convert.stamp_to_s(m.header.stamp), 6)
+        img, before = convert.image_array(m), stereo_pair(disparity[key])[0]
+        changed = np.any(img != before, axis=2)
+        u, v = (K @ by_stamp[key].position_m[0])[:2] / (K @ by_stamp[key].position_m[0])[2]
+        yy, xx = np.mgrid[0:HEIGHT_PX, 0:WIDTH_PX]
+        r = np.hypot(xx - u, yy - v)
+        ring, centre = int(changed[(r > 4.5) & (r < 7.5)].sum()), int(changed[r < 3.0].sum())
+        label = int(changed[round(v) - 8 : round(v) + 8, round(u) + 10 : round(u) + 200].sum())
+        elsewhere = int(changed[:, : max(0, round(u) - 10)].sum())
+        assert ring > 25 and centre == 0 and label > 80 and elsewhere == 0, (ring, centre, label)
+    print(f"last annotated: fin at ({u:.1f}, {v:.1f}) px, ring {ring} px, label {label} px")
 
     # Odometry from the simulated autopilot: ENU, it starts 5 m deep (z = -5) and the planner's
     # commands may only take it down towards the mission depth of 8 m.
