@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_calibration_arguments(parser)
     parser.add_argument("--detector", type=Path, help="Ultralytics ONNX model (detect or segment)")
     parser.add_argument(
-        "--pipeline", choices=("segment_depth", "bbox_depth"), default="segment_depth"
+        "--pipeline", choices=("segment_depth", "bbox_depth", "feature"), default="segment_depth"
     )
     parser.add_argument("--config", type=Path, help="YAML with a 'perception' section")
     parser.add_argument("--out", type=Path, default=Path("perceive_out"), help="output folder")
@@ -67,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
         cfg = PerceptionConfig()
         if args.config is not None:
             cfg = load(PerceptionConfig, args.config, "perception")
-        cfg = replace(cfg, depth=replace(cfg.depth, pipeline=args.pipeline))
+        if args.pipeline != "feature":
+            cfg = replace(cfg, depth=replace(cfg.depth, pipeline=args.pipeline))
         detector: Detector
         if args.detector is not None:
             detector = OnnxDetector(args.detector, cfg.detector)
@@ -102,6 +103,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"detector: {detector.name}")
         print(f"pipeline: {args.pipeline}; calibration: {calib.source}")
         perception = Perception(calib, detector, cfg)
+        if args.pipeline == "feature":  # the feature-matching route (docs/perception_routes.md)
+            from perception.routes import RoutesConfig, make_stereo_route
+
+            perception.depth = make_stereo_route("feature", calib, RoutesConfig())
         writer = RecordingWriter(
             args.out, detector.name, args.pipeline, not args.no_video, args.fps
         )

@@ -221,3 +221,21 @@ def test_subpixel_refinement_recovers_a_fractional_shift():
     flat = np.full_like(left, 128)
     _, ok_flat = refine_matches(flat, flat, pl, pr, 9)
     assert not ok_flat.any()  # flat patches keep the matcher's x
+
+
+def test_perceive_runs_the_feature_route(tmp_path, capsys):
+    import json
+
+    from fishaware.cli import main
+    from sim_tests.render import WaterOptics
+    from sim_tests.render_recording import write_recording
+
+    rec = write_recording(tmp_path / "rec", CAL.scaled(0.5), 3, 4, WaterOptics.clear(), 10)
+    out = tmp_path / "out"
+    argv = ["perceive", "--images", str(rec), "--calib", str(rec / "calib.yaml")]
+    rc = main([*argv, "--pipeline", "feature", "--out", str(out), "--no-video"])
+    print(capsys.readouterr().out)
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    print(s)
+    assert s["fish_observations"] >= 15
