@@ -41,7 +41,7 @@ class MavlinkConfig:
     telemetry_hz: float = spec(10.0, 1.0, 50.0, "rate requested for each telemetry message, Hz")
     link_timeout_s: float = spec(0.8, 0.2, 10.0, "autopilot unheard this long -> link lost, s")
     reconnect_period_s: float = spec(
-        2.0, 0.5, 60.0, "reopen the connection this often while lost, s"
+        2.0, 0.5, 60.0, "TCP/serial: reopen this often while lost (UDP is never reopened), s"
     )
     connect_timeout_s: float = spec(10.0, 0.1, 120.0, "wait this long for the first heartbeat, s")
     ack_timeout_s: float = spec(1.5, 0.1, 30.0, "wait this long for a COMMAND_ACK, s")

@@ -219,3 +219,31 @@ perception_routes:
     mask_threshold: 0.0  # mask logit threshold
     fallback: classical  # masks without a valid embedding: in-box segmentation, or empty
     threads: 2  # onnxruntime intra-op threads
+
+# MAVLink link to ArduSub (bridge/mavlink/, docs/mavlink.md). We are the GCS: ArduSub takes
+# control only from sysid 255. Velocity goes out as GUIDED setpoints when the vehicle has a
+# position estimate (DVL/USBL), else as ALT_HOLD + MANUAL_CONTROL sticks (mapping below).
+mavlink:
+  gcs_sysid: 255  # our system id
+  gcs_compid: 190  # our component id (190 = MAV_COMP_ID_MISSIONPLANNER)
+  target_sysid: 1  # the autopilot's system id; traffic from other system ids is ignored
+  target_compid: 1  # the autopilot's component id
+  heartbeat_period_s: 1.0  # GCS HEARTBEAT period, s (FS_GCS_TIMEOUT counts these)
+  keepalive_hz: 10.0  # MANUAL_CONTROL rate, Hz (neutral on GUIDED: keeps FS_PILOT_INPUT quiet)
+  telemetry_hz: 10.0  # SET_MESSAGE_INTERVAL rate asked for each telemetry message, Hz
+  link_timeout_s: 0.8  # autopilot unheard this long: link lost, commands withheld, s
+  reconnect_period_s: 2.0  # TCP/serial: reopen this often while lost (UDP is never reopened), s
+  connect_timeout_s: 10.0  # wait this long for the first heartbeat, s
+  ack_timeout_s: 1.5  # wait this long for a COMMAND_ACK (resent once at half), s
+  confirm_timeout_s: 3.0  # wait this long for a heartbeat confirming arm/mode, s
+  position_timeout_s: 2.0  # LOCAL_POSITION_NED older than this: no position estimate, s
+  command_hold_s: 0.5  # sticks go neutral when no velocity command came for this long, s
+  path: auto  # auto (GUIDED when a position exists, else ALT_HOLD) | guided | manual
+  body_frame: 8  # MAV_FRAME of body-frame velocity: 8 BODY_NED (heading-aligned) | 12 BODY_FRD
+  signing_key_file: ""  # MAVLink 2 signing key (32 bytes, 64 hex digits or a passphrase); "": off
+  sticks:  # ALT_HOLD path: stick = 1000 v / full, clipped to +-1000; measure full-stick speeds
+    surge_full_m_s: 1.0  # forward speed at full x stick, m/s
+    sway_full_m_s: 0.6  # lateral speed at full y stick, m/s
+    heave_full_m_s: 0.5  # climb/descent at full z stick (PILOT_SPEED_UP/DN), m/s
+    yaw_full_deg_s: 60.0  # yaw rate at full r stick, deg/s
+    throttle_deadzone: 100  # ArduSub THR_DZ: z units either side of 500 that do nothing
