@@ -258,12 +258,13 @@ def _plots(sweep: SweepConfig, out_dir: Path, summary: list[SummaryRow]) -> None
 
     hard = load_scenario(sweep.scenarios[0]).metrics.hard_min_bl
     scopes = sorted({s.scope for s in summary} - {"all"})
-    title = f"{sweep.name}: {', '.join(scopes)} x {len(sweep.seeds)} seeds"
+    seeds = f"{len(sweep.seeds)} seed{'s' if len(sweep.seeds) > 1 else ''}"
+    title = f"{sweep.name}: {', '.join(scopes)} x {seeds}"
     plot_tradeoff(out_dir / "tradeoff.png", summary, "all", title, hard)
     if len(scopes) > 1:
         for sc in scopes:
             plot_tradeoff(out_dir / f"tradeoff_{sc}.png", summary, sc,
-                          f"{sweep.name}: {sc} x {len(sweep.seeds)} seeds", hard)  # fmt: skip
+                          f"{sweep.name}: {sc} x {seeds}", hard)  # fmt: skip
 
 
 def format_summary(summary: Sequence[SummaryRow], scope: str = "all") -> str:

@@ -53,6 +53,7 @@ def plot_tradeoff(
     import matplotlib.pyplot as plt
 
     rows = [s for s in summary if s.scope == scope]
+    hidden = [s.n for s in rows if not math.isfinite(s.values["task_time_s_mean"])]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
     seen: set[str] = set()
     for ax, (col, label, scale) in zip(axes, _PANELS, strict=True):
@@ -75,6 +76,11 @@ def plot_tradeoff(
                 edgecolors=colour, label=None if name in seen else name, zorder=3,
             )  # fmt: skip
             seen.add(name)
+            if s.pareto and s.loop in _REFERENCE_MARKERS:  # a reference on the front: red ring
+                ring = "reference on the Pareto front"
+                ax.scatter([x], [y], marker="o", s=260, facecolors="none", edgecolors="tab:red",
+                           label=None if ring in seen else ring, zorder=2)  # fmt: skip
+                seen.add(ring)
             if s.pareto or s.loop in _REFERENCE_MARKERS:
                 ax.annotate(f"#{s.n}", (x, y), textcoords="offset points", xytext=(5, 4),
                             fontsize=8)  # fmt: skip
@@ -83,9 +89,18 @@ def plot_tradeoff(
         ax.set_xlabel("task time (s; hollow: extrapolated, budget ran out)")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8, loc="best")
+    if seen:
+        axes[0].legend(fontsize=8, loc="best")
+    if hard_min_body_lengths is not None:
+        axes[2].legend(handles=axes[2].get_lines()[-1:], fontsize=8, loc="best")
     front = [s for s in rows if s.pareto and s.loop not in _REFERENCE_MARKERS]
     legend = "; ".join(f"#{s.n}: {_short(s.params)}" for s in front[:8])
-    fig.suptitle(f"{title}\nPareto: {legend}" if legend else title, fontsize=10)
+    if legend:
+        title += f"\nPareto: {legend}"
+    if hidden:  # some run made no progress: no task time to place them at
+        title += "\nnot drawn (no mission progress in some run): " + ", ".join(
+            f"#{n}" for n in hidden
+        )
+    fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=110)
     plt.close(fig)
