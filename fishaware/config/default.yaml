@@ -247,3 +247,16 @@ mavlink:
     heave_full_m_s: 0.5  # climb/descent at full z stick (PILOT_SPEED_UP/DN), m/s
     yaw_full_deg_s: 60.0  # yaw rate at full r stick, deg/s
     throttle_deadzone: 100  # ArduSub THR_DZ: z units either side of 500 that do nothing
+
+# fishaware run (bridge/run_cli.py, docs/run.md): start-up, ending and the live camera source.
+run:
+  preflight_window_s: 2.0  # telemetry-rate window of the preflight checks, s
+  first_frame_timeout_s: 15.0  # the camera must deliver a perceived frame within this, s
+  engage_timeout_s: 10.0  # mode change and arming must confirm within this, s
+  end_on_complete_s: 2.0  # hold this long after the mission completes before ending, s
+  disarm_timeout_s: 3.0  # disarm must confirm within this, s
+  status_period_s: 2.0  # period of the status line, s
+  camera:
+    max_frame_age_s: 0.5  # a frame older than this when perception is free is dropped, s
+    camera_lost_s: 3.0  # a device that delivers no frame for this long has failed, s
+    max_pending_frames: 64  # observation frames kept between polls (oldest dropped beyond)
