@@ -367,7 +367,10 @@ def _loop(
             outcome.append((f"--max-duration-s {args.max_duration_s:g} reached", EXIT_FAILED))
         return bool(outcome)
 
-    runtime.run(time.monotonic, stopper.event.wait, until=until, stop_event=stopper.event)
+    def sleep(delay_s: float) -> None:
+        stopper.event.wait(delay_s)  # Ctrl-C ends a sleep at once
+
+    runtime.run(time.monotonic, sleep, until=until, stop_event=stopper.event)
     if outcome:
         return outcome[0]
     return f"interrupted ({stopper.signal_name or 'stop'})", EXIT_INTERRUPTED
