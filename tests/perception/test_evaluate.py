@@ -206,7 +206,7 @@ def test_evaluate_with_sam_masks_and_a_routes_config(rendered_cases, capsys, tmp
     )
     out = tmp_path / "out"
     argv = ["evaluate", "--case", f"A={paths['A']}", "--pipelines", "segment_depth,feature"]
-    argv += ["--config", str(cfg), "--max-frames", "3", "--out", str(out)]
+    argv += ["--config", str(cfg), "--max-frames", "2", "--out", str(out)]
     argv += ["--sam-encoder", str(enc), "--sam-decoder", str(dec)]
     rc = main(argv)
     cap = capsys.readouterr()

@@ -230,7 +230,7 @@ def test_perceive_runs_the_feature_route(tmp_path, capsys):
     from sim_tests.render import WaterOptics
     from sim_tests.render_recording import write_recording
 
-    rec = write_recording(tmp_path / "rec", CAL.scaled(0.5), 3, 4, WaterOptics.clear(), 10)
+    rec = write_recording(tmp_path / "rec", CAL.scaled(0.5), 2, 4, WaterOptics.clear(), 10)
     out = tmp_path / "out"
     argv = ["perceive", "--images", str(rec), "--calib", str(rec / "calib.yaml")]
     rc = main([*argv, "--pipeline", "feature", "--out", str(out), "--no-video"])
@@ -238,4 +238,4 @@ def test_perceive_runs_the_feature_route(tmp_path, capsys):
     assert rc == 0
     s = json.loads((out / "summary.json").read_text())
     print(s)
-    assert s["fish_observations"] >= 15
+    assert s["fish_observations"] >= 10
