@@ -19,6 +19,7 @@ Every node publishes its health (rate, processing time, counts) on ``/diagnostic
 
 from __future__ import annotations
 
+import bisect
 import threading
 import time
 from collections.abc import Iterator
@@ -250,6 +251,8 @@ class FishTrackerNode(Node):
         rig: camera mount (``T_body_cam``).
         standoff_body_lengths: the planner config's k_BL, used until the planner answers.
         planner_node: the planner node whose ``standoff_body_lengths`` the markers follow.
+        pose_wait_s: how long an observation newer than the newest odometry waits for the
+            pose at its stamp, s (see ``_release``).
     """
 
     def __init__(
@@ -259,12 +262,16 @@ class FishTrackerNode(Node):
         standoff_body_lengths: float,
         name: str = "fish_tracker",
         planner_node: str = "planner",
+        pose_wait_s: float = 0.5,
     ) -> None:
         super().__init__(name)
         self.params = ConfigParameters(self, EstimationConfig, cfg, section="estimation")
         value = self.params.value
         self.tracker = FishTracker(value.tracker, rig.T_body_cam())
         self.history = PoseHistory(value.pose_history)
+        self.pose_wait_s = pose_wait_s
+        self._pending: list[FishObservations] = []  # waiting for the pose at their stamp
+        self.waited_s = 0.0
         self.standoff_body_lengths = float(standoff_body_lengths)
         self.planner_k_source = "planner config"
         self._param_events = ParameterEventHandler(self)
@@ -278,6 +285,7 @@ class FishTrackerNode(Node):
         self._markers = self.create_publisher(MarkerArray, common.FISH_MARKERS, common.STATE_QOS)
         self.create_subscription(PointCloud2, common.OBSERVATIONS, self._on_obs, common.STATE_QOS)
         self.create_subscription(Odometry, common.ODOMETRY, self._on_odom, common.STATE_QOS)
+        self.create_timer(0.1, lambda: self._release(_now_s(self)))  # no odometry: give up
         self.health = _Health(self, name)
 
     def _on_planner_k(self, param: ParameterMsg) -> None:
@@ -308,17 +316,42 @@ class FishTrackerNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         self.history.add_state(convert.vehicle_state_from_odometry(msg))
+        self._release(_now_s(self))
 
     def _on_obs(self, msg: PointCloud2) -> None:
-        t0 = time.perf_counter()
         obs = convert.observations_from_cloud(msg)
-        now_s = max(_now_s(self), obs.stamp_s)
+        bisect.insort(self._pending, obs, key=lambda o: o.stamp_s)
+        self._release(_now_s(self))
+
+    def _release(self, now_s: float) -> None:
+        """Track the waiting observations the pose history now covers, oldest first.
+
+        An observation is usually newer than the newest odometry when it arrives (the image
+        was exposed after the last telemetry the bridge forwarded), and the pose history
+        extrapolates only ``future_tolerance_s``; tracking it at once would drop it as
+        ``frame_no_pose``. So it waits for the odometry that brackets its stamp, for at most
+        ``pose_wait_s`` (then the tracker decides, and counts a refusal).
+        """
+        span = self.history.span_s
+        newest_s = -np.inf if span is None else span[1]
+        while self._pending:
+            obs = self._pending[0]
+            if obs.stamp_s > newest_s and now_s - obs.stamp_s < self.pose_wait_s:
+                return
+            self._pending.pop(0)
+            self.waited_s = max(0.0, now_s - obs.stamp_s)
+            self._track(obs, max(now_s, obs.stamp_s))
+
+    def _track(self, obs: FishObservations, now_s: float) -> None:
+        t0 = time.perf_counter()
         tracks = self.tracker.step(obs, self.history, now_s)
         self.publish(tracks)
         self.health.stats.record(time.perf_counter() - t0)
         self.health.extra = {
             "tracks": str(len(tracks)),
-            "rejected": str(dict(self.tracker.rejected)),
+            "rejected": str({k: v for k, v in self.tracker.rejected.items() if v}),
+            "pose_history_rejected": str({k: v for k, v in self.history.rejected.items() if v}),
+            "waited_for_pose_ms": f"{1e3 * self.waited_s:.1f}",
             "marker_k_BL": f"{self.standoff_body_lengths:g} ({self.planner_k_source})",
         }
 

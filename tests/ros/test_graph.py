@@ -33,6 +33,7 @@ def graph(tmp_path_factory):
 
 def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
@@ -51,6 +52,14 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
     node = Node("test_client")
     got = {"obs": [], "fish": [], "markers": [], "odom": [], "cmd": [], "annotated": []}
     node.create_subscription(Image, common.ANNOTATED, got["annotated"].append, common.IMAGE_QOS)
+    tracker_diag = []
+
+    def _on_diag(msg):
+        for st in msg.status:
+            if st.name == "fishaware/fish_tracker":
+                tracker_diag.append({kv.key: kv.value for kv in st.values})
+
+    node.create_subscription(DiagnosticArray, common.DIAGNOSTICS, _on_diag, common.STATE_QOS)
     node.create_subscription(PointCloud2, common.OBSERVATIONS, got["obs"].append, common.STATE_QOS)
     node.create_subscription(PointCloud2, common.FISH, got["fish"].append, common.STATE_QOS)
     node.create_subscription(MarkerArray, common.FISH_MARKERS, got["markers"].append, common.STATE_QOS)  # fmt: skip  # noqa: E501
@@ -118,15 +127,15 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
 
     # Annotated images (DepthPlotter): the left image of that stamp with a ring drawn at the
     # observed fin's projection (the fin is at the image centre) and its label to the right.
-    by_stamp = {round(o.stamp_s, 6): o for o in obs if len(o)}
+    by_stamp = {_sent_key(o.stamp_s): o for o in obs if len(o)}
     annotated = [
-        m for m in got["annotated"] if round(convert.stamp_to_s(m.header.stamp), 6) in by_stamp
+        m for m in got["annotated"] if _sent_key(convert.stamp_to_s(m.header.stamp)) in by_stamp
     ]
     print(f"annotated images {len(got['annotated'])}, with fish {len(annotated)}")
     assert len(annotated) >= len(stamps) // 2
     K = calib.P1[:, :3]
     for m in annotated:
-        key = round(convert.stamp_to_s(m.header.stamp), 6)
+        key = _sent_key(convert.stamp_to_s(m.header.stamp))
         img, before = convert.image_array(m), stereo_pair(disparity[key])[0]
         changed = np.any(img != before, axis=2)
         u, v = (K @ by_stamp[key].position_m[0])[:2] / (K @ by_stamp[key].position_m[0])[2]
@@ -146,16 +155,28 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
     print(f"odometry z {z0:.2f} -> {z1:.2f} m, messages {len(got['odom'])}")
     assert z0 == pytest.approx(-5.0, abs=0.3)
     assert -8.5 < z1 <= z0 + 0.05  # never above the start: the mission is deeper
-    state = convert.vehicle_state_from_odometry(odom)
 
-    # Fish: world ENU, at the measured range ahead of the camera.
+    # Fish: world ENU, at the measured range ahead of the camera. The camera is where the
+    # vehicle was at the fish cloud's stamp (the vehicle keeps moving after the last image).
     assert got["fish"] and got["markers"]
     last = convert.tracks_from_fish_cloud(got["fish"][-1])
     assert got["fish"][-1].header.frame_id == "odom" and len(last) >= 1
-    cam = state.pose.apply(np.asarray(rig.mount_position_m, float)[None])[0]
-    rng_m = np.linalg.norm(last.position_m - cam, axis=1).min()
-    print(f"fish tracks {len(last)}, nearest at {rng_m:.3f} m from the camera")
-    assert 0.3 < rng_m < 2.0
+    # The cloud is predicted to the tracker's clock when it was published; take the nearest
+    # track back to the last observation's stamp with its own velocity and compare there.
+    last_obs = max((o for o in obs if len(o)), key=lambda o: o.stamp_s)
+    obs_rng_m = float(np.linalg.norm(last_obs.position_m[0]))
+    at = min(got["odom"], key=lambda m: abs(convert.stamp_to_s(m.header.stamp) - last_obs.stamp_s))
+    at_state = convert.vehicle_state_from_odometry(at)
+    cam = at_state.pose.apply(np.asarray(rig.mount_position_m, float)[None])[0]
+    back_s = last.stamp_s - last_obs.stamp_s
+    p_then = last.position_m - back_s * last.velocity_m_s
+    rng_m = np.linalg.norm(p_then - cam, axis=1).min()
+    diag = tracker_diag[-1] if tracker_diag else {}
+    print(f"fish tracks {len(last)}, nearest at {rng_m:.3f} m from the camera at the last "
+          f"observation's stamp (cloud {back_s * 1e3:.0f} ms later, odometry "
+          f"{abs(at_state.stamp_s - last_obs.stamp_s) * 1e3:.0f} ms away); last observation "
+          f"{obs_rng_m:.3f} m; tracker diagnostics {diag}")  # fmt: skip
+    assert abs(rng_m - obs_rng_m) < 0.2  # CV filter on a fish accelerating towards a moving camera
     assert got["markers"][-1].markers[-1].header.frame_id == "odom"
 
     # Commands: TwistStamped in base_link, within the planner's speed limits.
