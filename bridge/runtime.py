@@ -451,5 +451,8 @@ class Runtime:
                 else:
                     next_t = clock()  # overran: don't try to catch up with a burst
         finally:
-            self.link.stop()
+            # Stop the vehicle however the loop ended, unless a pilot has taken over: then the
+            # vehicle is theirs, and even a neutral stick message would interfere.
+            if self.supervisor.mode != RuntimeMode.PILOT_OVERRIDE:
+                self.link.stop()
         return reports

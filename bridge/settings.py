@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bridge.mavlink.config import MavlinkConfig
+from bridge.run_cli import RunConfig
 from bridge.runtime import RuntimeConfig
 from estimation.config import EstimationConfig
 from fishaware.config import from_mapping, load_yaml
@@ -37,6 +38,7 @@ class Settings:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
     mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
+    run: RunConfig = field(default_factory=RunConfig)
 
 
 def load_settings(path: str | Path | None = None) -> Settings:

@@ -58,7 +58,7 @@ class WatchdogConfig:
     perception_timeout_s: float = spec(
         1.0, 0.05, 60.0, "no fresh fish observations for this long: slow to a stop, s"
     )
-    stop_ramp_s: float = spec(1.5, 0.0, 30.0, "time to ramp the command to zero, s")
+    stop_ramp_s: float = spec(0.5, 0.0, 30.0, "time to ramp the command to zero, s")
 
 
 @dataclass(frozen=True, slots=True)

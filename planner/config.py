@@ -45,6 +45,21 @@ class PlannerConfig:
     hard_min_body_lengths: float = spec(
         1.0, 0.0, 50.0, "hard minimum in body lengths (plus vehicle radius), never planned through"
     )
+    fish_extent_body_lengths: float = spec(
+        0.95,
+        0.0,
+        5.0,
+        "the tracked point is the caudal fin; the fish's head can be this far from it (0.95 BL "
+        "for salmon): added to both the standoff and the hard minimum, so they hold for the "
+        "whole fish, as the simulator measures clearance",
+    )
+    max_sigma_m: float = spec(
+        0.3,
+        0.0,
+        10.0,
+        "cap on the sigma added to the standoff at any stage, m: far-horizon Gaussian spread "
+        "of a fish that may turn is not a place it can reach, and uncapped it walls the vehicle in",
+    )
     sigma_multiplier: float = spec(
         1.0, 0.0, 10.0, "z: standoff grows by z times the position sigma"
     )

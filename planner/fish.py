@@ -38,11 +38,22 @@ def position_sigma_m(cov_m2: FloatArray) -> FloatArray:
 def standoff_m(
     fish: FishForecast, cfg: PlannerConfig, r_vehicle_m: float
 ) -> tuple[FloatArray, FloatArray]:
-    """Soft standoff (n, H) and hard minimum (n,) centre-to-centre distances, m."""
+    """Soft standoff (n, H) and hard minimum (n,) vehicle-centre to fin distances, m.
+
+    ``k_BL * BL + extent + r_vehicle + z * min(sigma, max_sigma)`` and
+    ``hard_min * BL + extent + r_vehicle``, where ``extent`` is how far the fish's head can be
+    from its tracked fin.
+    """
     bl = fish.body_length_m
-    d_hard = cfg.hard_min_body_lengths * bl + r_vehicle_m
+    extent = cfg.fish_extent_body_lengths * bl
+    d_hard = cfg.hard_min_body_lengths * bl + extent + r_vehicle_m
     sigma = position_sigma_m(fish.cov_m2) if len(fish) else np.zeros((0, len(fish.times_s)))
-    d_soft = cfg.standoff_body_lengths * bl[:, None] + r_vehicle_m + cfg.sigma_multiplier * sigma
+    sigma = np.minimum(sigma, cfg.max_sigma_m)
+    d_soft = (
+        (cfg.standoff_body_lengths * bl + extent)[:, None]
+        + r_vehicle_m
+        + cfg.sigma_multiplier * sigma
+    )
     return d_soft, d_hard
 
 

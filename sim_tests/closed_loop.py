@@ -455,7 +455,7 @@ def run_closed_loop(
     wall0 = time.perf_counter()
     try:
         try:
-            link.connect(timeout_s=60.0 if render_pipeline is not None else 10.0)
+            link.connect(timeout_s=60.0 if render_pipeline is not None else 30.0)
         except Exception:
             if wt.error is not None:
                 raise RuntimeError(

@@ -138,6 +138,8 @@ planner:
   slack_quadratic_weight: 200.0  # soft-constraint slack penalty, 1/m^2
   standoff_body_lengths: 3.8  # k_BL: soft standoff in body lengths (plus vehicle radius and z sigma)
   hard_min_body_lengths: 1.0  # hard minimum in body lengths (plus vehicle radius), never planned through
+  fish_extent_body_lengths: 0.95  # the head can be this far ahead of the tracked fin, BL
+  max_sigma_m: 0.3  # cap on the sigma term of the standoff, m
   sigma_multiplier: 1.0  # z: standoff grows by z times the position sigma
   max_fish: 50  # most fish given constraints in one solve
   relevance_margin_m: 0.5  # fish that cannot come this close to the standoff are left out, m
@@ -260,3 +262,27 @@ run:
     max_frame_age_s: 0.5  # a frame older than this when perception is free is dropped, s
     camera_lost_s: 3.0  # a device that delivers no frame for this long has failed, s
     max_pending_frames: 64  # observation frames kept between polls (oldest dropped beyond)
+
+# Runtime (bridge/runtime.py, bridge/watchdog.py): the loop that drives the vehicle.
+runtime:
+  rate_hz: 10.0  # planner / command rate, Hz
+  plan_from: measured  # MPC initial velocity: measured | commanded (the last setpoint)
+  dead_reckoning_gain: 0.85  # no DVL: fraction of the commanded horizontal velocity assumed achieved
+  record_fish_every_s: 0.2  # period of fish/markers in the MCAP, s
+  max_frame_wait_s: 0.5  # longest a frame waits for telemetry that brackets its stamp, s
+  watchdog:
+    link_timeout_s: 1.0  # nothing heard from the autopilot this long: link lost, s
+    heartbeat_timeout_s: 2.5  # no HEARTBEAT (1 Hz) this long: link lost, s
+    telemetry_timeout_s: 0.5  # attitude/depth older than this: stop once, stop commanding, s
+    position_timeout_s: 1.0  # position older than this (vehicles with DVL/USBL): stale, s
+    perception_timeout_s: 1.0  # no fresh fish observations this long: slow to a stop, s
+    stop_ramp_s: 0.5  # time to ramp the command to zero, s
+  velocity_loop:  # the autopilot's velocity loop, compensated in the setpoints
+    enabled: true
+    tau_horizontal_s: 0.7  # measure with: fishaware preflight URL --motion-test
+    tau_vertical_s: 0.3
+    tau_yaw_s: 0.25
+    gain_horizontal: 0.85  # achieved / commanded horizontal speed
+    gain_vertical: 1.0
+    max_setpoint_horizontal_m_s: 0.8
+    max_setpoint_vertical_m_s: 0.5

@@ -81,7 +81,7 @@ def test_stale_perception_ramps_to_zero(sup):
         assert d.mode == RuntimeMode.NO_PERCEPTION and d.send
         scales.append(d.command_scale)
     assert scales[0] == pytest.approx(1.0)
-    assert scales[7] == pytest.approx(1 - 0.7 / 1.5)
+    assert scales[3] == pytest.approx(1 - 0.3 / 0.5)
     assert all(b <= a for a, b in itertools.pairwise(scales))
     assert scales[-1] == 0.0
     # fresh perception again: nominal, full command

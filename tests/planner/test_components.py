@@ -3,6 +3,8 @@ and the OSQP structure update (CSC order)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -45,9 +47,19 @@ def test_standoff_formula():
         fish.body_length_m,
         fish.status,
     )
-    d_soft, d_hard = standoff_m(fish, CFG, 0.37)
+    # The issue's formula, with the fin as the whole fish (no extent) and no sigma cap:
+    bare = dataclasses.replace(CFG, fish_extent_body_lengths=0.0, max_sigma_m=10.0)
+    d_soft, d_hard = standoff_m(fish, bare, 0.37)
     assert d_soft[0, 0] == pytest.approx(3.8 * 0.5 + 0.37 + 1.0 * 0.2)
     assert d_hard[0] == pytest.approx(1.0 * 0.5 + 0.37)
+    # Default: both distances hold for the head as well (0.95 BL ahead of the tracked fin) ...
+    d_soft, d_hard = standoff_m(fish, CFG, 0.37)
+    assert d_soft[0, 0] == pytest.approx((3.8 + 0.95) * 0.5 + 0.37 + 1.0 * 0.2)
+    assert d_hard[0] == pytest.approx((1.0 + 0.95) * 0.5 + 0.37)
+    # ... and the sigma term is capped, so a coasting fish's spread cannot wall the vehicle in.
+    fish.cov_m2[0, -1] = np.eye(3) * 25.0
+    d_soft, _ = standoff_m(fish, CFG, 0.37)
+    assert d_soft[0, -1] == pytest.approx((3.8 + 0.95) * 0.5 + 0.37 + CFG.max_sigma_m)
 
 
 def test_fish_selection_keeps_reachable_fish_most_threatening_first():

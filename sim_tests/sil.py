@@ -1,0 +1,136 @@
+"""The software-in-the-loop matrix: scenarios x seeds through the real runtime over MAVLink.
+
+Each case is a shipped scenario shortened to a mission that fits a CI budget (a few metres of
+transect, or tens of seconds of station keeping), flown twice on the same seed: fish-aware, and
+fish-unaware through the same loop (the baseline). ``python -m sim_tests.sil`` runs the whole
+matrix and prints the table the SIL tests assert on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass
+from typing import Any
+
+from fishaware.mission import MissionConfig
+from sim_tests.closed_loop import ClosedLoopConfig, Faults, run_closed_loop
+from sim_tests.scenario import ScenarioConfig, load_scenario
+
+
+@dataclass(frozen=True)
+class SilCase:
+    """One row of the matrix: a scenario, how to shorten it, and its time budget."""
+
+    name: str
+    scenario: str
+    budget_s: float
+    mission: dict[str, Any]
+    overrides: dict[str, Any]
+
+
+CASES: dict[str, SilCase] = {
+    "net_inspection": SilCase("net_inspection", "net_inspection", 45.0, {"end_deg": -10.0}, {}),
+    "station_keeping_dense": SilCase(
+        "station_keeping_dense",
+        "station_keeping",
+        30.0,
+        {"duration_s": 25.0},
+        {"school": {"n_fish": 1000}},
+    ),
+    "transit": SilCase(
+        "transit",
+        "transit",
+        45.0,
+        {"waypoints_m": ((0.0, -21.0, 6.0), (0.0, -15.0, 6.0))},
+        {},
+    ),
+    "school_at_vehicle": SilCase(
+        "school_at_vehicle", "school_at_vehicle", 30.0, {"duration_s": 25.0}, {}
+    ),
+    "turbid": SilCase("turbid", "turbid", 45.0, {"end_deg": -10.0}, {}),
+}
+
+
+def case_scenario(case: SilCase) -> ScenarioConfig:
+    """The shipped scenario with the case's shorter mission and overrides."""
+    cfg = load_scenario(case.scenario)
+    mission: MissionConfig = dataclasses.replace(cfg.mission, **case.mission)
+    changes: dict[str, Any] = {"mission": mission, "duration_s": case.budget_s}
+    for section, values in case.overrides.items():
+        changes[section] = dataclasses.replace(getattr(cfg, section), **values)
+    return dataclasses.replace(cfg, **changes)
+
+
+def run_case(
+    name: str,
+    seed: int,
+    fish_aware: bool = True,
+    faults: Faults | None = None,
+    rate: float = 8.0,
+    keep_trace: bool = False,
+    **loop: Any,
+) -> dict[str, Any]:
+    """Metrics of one SIL run (closed loop over MAVLink), with the case name and seed.
+
+    ``keep_trace`` adds ``trace``: the recorded path (``t_s``, ``path_m``), the stamps of the
+    commands sent (``sent_s``) and every tick's command reason (``reasons``).
+    """
+    case = CASES[name]
+    cfg = case_scenario(case)
+    lc = ClosedLoopConfig(rate=rate, fish_aware=fish_aware, faults=faults or Faults(), **loop)
+    res = run_closed_loop(cfg, seed, case.budget_s, lc)
+    m = res.metrics
+    m["case"] = name
+    m["events_autopilot"] = res.autopilot_events
+    if keep_trace:
+        m["trace"] = {
+            "t_s": list(res.recorder.t_s),
+            "path_m": [p.tolist() for p in res.recorder.path_m],
+            "sent_s": [r.now_s for r in res.ticks if r.sent is not None],
+            "reasons": [(r.now_s, r.plan.command.reason) for r in res.ticks if r.plan is not None],
+        }
+    return m
+
+
+ROW = "{:<22} {:>4} {:>9} {:>9} {:>8} {:>9} {:>8} {:>8} {:>7}"
+
+
+def header() -> str:
+    """Column titles of the SIL table."""
+    return ROW.format(
+        "case", "seed", "clear_BL", "below_%", "prog_%", "startle", "base_st", "base_bl%", "cmd_Hz"
+    )
+
+
+def row(aware: dict[str, Any], base: dict[str, Any] | None) -> str:
+    """One line of the SIL table."""
+    return ROW.format(
+        aware["case"],
+        aware["seed"],
+        f"{aware['min_clearance_body_lengths']:.2f}",
+        f"{100 * aware['time_below_standoff_fraction']:.1f}",
+        f"{100 * aware['task_progress']:.0f}",
+        aware["startle_events"],
+        "-" if base is None else base["startle_events"],
+        "-" if base is None else f"{100 * base['time_below_standoff_fraction']:.1f}",
+        f"{aware['closed_loop']['command_rate_hz']:.2f}",
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the matrix (all cases, seeds 0-4 unless given) and print the table."""
+    args = sys.argv[1:] if argv is None else argv
+    names = [a for a in args if a in CASES] or list(CASES)
+    seeds = [int(a) for a in args if a.isdigit()] or list(range(5))
+    print(header(), flush=True)
+    for name in names:
+        for seed in seeds:
+            aware = run_case(name, seed)
+            base = run_case(name, seed, fish_aware=False)
+            print(row(aware, base), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,90 @@
+"""Faults injected into the simulated closed loop, each with its expected reaction asserted.
+
+All on the short ``transit`` case (through the school at 6 m depth) over real MAVLink.
+"""
+
+import numpy as np
+import pytest
+
+from sim_tests.closed_loop import Faults
+from sim_tests.sil import run_case
+
+pytestmark = [pytest.mark.sil, pytest.mark.slow]
+
+
+def _events(m):
+    return [(round(t, 1), mode) for t, mode, _ in m["closed_loop"]["events"]]
+
+
+def _speed(res_path, t, t0, t1):
+    """Mean speed over ground between t0 and t1 from the recorded path."""
+    t = np.asarray(t)
+    k = (t >= t0) & (t <= t1)
+    p = np.asarray(res_path)[k]
+    return float(np.linalg.norm(p[-1] - p[0]) / max(t[k][-1] - t[k][0], 1e-9))
+
+
+def run(faults, **kw):
+    m = run_case("transit", 0, faults=faults, keep_trace=True, **kw)
+    print(m["case"], _events(m), m["events_autopilot"][-5:])
+    return m
+
+
+def test_camera_blackout_slows_to_a_stop_and_recovers():
+    m = run(Faults(camera_blackout_s=(10.0, 12.0)))
+    ev = _events(m)
+    assert any(mode == "no_perception" and 10.9 <= t <= 11.6 for t, mode in ev), ev
+    assert any(mode == "active" and t >= 12.0 for t, mode in ev), ev
+    tr = m["trace"]
+    v_before = _speed(tr["path_m"], tr["t_s"], 8.0, 10.0)
+    v_late = _speed(tr["path_m"], tr["t_s"], 11.8, 12.2)
+    print(f"speed before {v_before:.2f} m/s, end of blackout {v_late:.2f} m/s")
+    assert v_late < 0.5 * v_before
+
+
+def test_telemetry_loss_stops_commanding_and_recovers():
+    m = run(Faults(telemetry_loss_s=(10.0, 13.0)))
+    ev = _events(m)
+    assert any(mode == "link_lost" and 10.0 <= t <= 11.2 for t, mode in ev), ev
+    assert any(mode == "active" and t >= 13.0 for t, mode in ev), ev
+    gaps = m["trace"]["sent_s"]
+    sent_in_loss = [t for t in gaps if 11.2 <= t <= 13.0]
+    assert not sent_in_loss
+    assert m["task_progress"] > 0.2
+
+
+def test_autopilot_reboot_is_a_pilot_override_never_rearmed():
+    m = run(Faults(autopilot_reboot_at_s=10.0, reboot_duration_s=2.0))
+    ev = _events(m)
+    assert any(mode == "link_lost" for t, mode in ev), ev
+    assert ev[-1][1] == "pilot_override", ev
+    assert not m["closed_loop"]["end_armed"]
+    assert not [t for t in m["trace"]["sent_s"] if t > 12.5]
+
+
+def test_planner_failure_sends_the_safe_command():
+    m = run(Faults(planner_failure_s=(10.0, 13.0)))
+    ev = _events(m)
+    assert any(mode == "planner_fallback" and 10.0 <= t <= 10.3 for t, mode in ev), ev
+    reasons = {r for t, r in m["trace"]["reasons"] if 10.1 <= t <= 12.9}
+    assert reasons and reasons <= {"hold", "back_away"}, reasons
+    assert m["closed_loop"]["planner_fallbacks"] >= 25
+    assert m["min_clearance_body_lengths"] >= 1.0
+
+
+def test_garbage_observations_are_refused_and_counted():
+    m = run(Faults(garbage_observations_s=(5.0, 15.0)))
+    rej = m["closed_loop"]["tracker_rejected"]
+    print(rej)
+    assert rej.get("row_not_finite", 0) >= 100
+    assert rej.get("row_cov_not_positive_definite", 0) >= 100
+    assert m["closed_loop"]["planner_fallbacks"] <= 5
+    assert m["min_clearance_body_lengths"] >= 1.0
+
+
+def test_pilot_mode_switch_stops_commanding():
+    m = run(Faults(pilot_mode_switch_at_s=10.0))
+    ev = _events(m)
+    assert ev[-1][1] == "pilot_override", ev
+    assert not [t for t in m["trace"]["sent_s"] if t > 10.3]
+    assert m["closed_loop"]["end_mode"] == "MANUAL"
