@@ -334,3 +334,28 @@ def test_unreachable_scheduler_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="reachable Dask scheduler"):
         run_sweep(sweep, tmp_path / "u", scheduler="tcp://127.0.0.1:1", progress=False,
                   scheduler_timeout_s=1.0)  # fmt: skip
+
+
+def test_a_failed_run_is_logged_not_recorded_and_retried(tmp_path, monkeypatch):
+    import sim_tests.tune as tune
+
+    real = tune.execute_run
+
+    def flaky(spec):
+        if spec.seed == 1:
+            raise RuntimeError("simulated crash in the run")
+        return real(spec)
+
+    sweep = sweep_from_mapping({"scenarios": ["transit"], "seeds": [0, 1], "loop": "open_loop",
+                                "duration_s": 3.0}, "f")  # fmt: skip
+    monkeypatch.setattr(tune, "execute_run", flaky)
+    out = run_sweep(sweep, tmp_path, workers=0, plots=False, progress=False)
+    assert len(out.executed) == 1 and len(out.failed) == 1
+    assert "simulated crash" in out.failed[0][1]
+    log = (tmp_path / "failures.log").read_text()
+    assert "seed 1" in log and "RuntimeError: simulated crash in the run" in log
+    assert [r["seed"] for r in _results(tmp_path)] == ["0"]
+    monkeypatch.setattr(tune, "execute_run", real)
+    again = run_sweep(sweep, tmp_path, workers=0, plots=False, progress=False)
+    assert again.failed == [] and len(again.executed) == 1 and len(again.already_done) == 1
+    assert sorted(r["seed"] for r in _results(tmp_path)) == ["0", "1"]

@@ -121,10 +121,12 @@ def _dask(todo: Sequence[RunSpec], scheduler: str, timeout_s: float) -> Iterator
             futs[f.key] = (f, s)
         for f in dist.as_completed([f for f, _ in futs.values()]):
             spec = futs[f.key][1]
-            if f.status == "error":
-                yield spec, f.exception()
+            try:
+                res = f.result()
+            except Exception as exc:  # the run raised, or its worker died: a failure, go on
+                yield spec, exc
             else:
-                yield spec, f.result()
+                yield spec, res
     finally:
         for f, _ in futs.values():
             f.cancel()

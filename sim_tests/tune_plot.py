@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -94,7 +95,8 @@ def plot_tradeoff(
     if hard_min_body_lengths is not None:
         axes[2].legend(handles=axes[2].get_lines()[-1:], fontsize=8, loc="best")
     front = [s for s in rows if s.pareto and s.loop not in _REFERENCE_MARKERS]
-    legend = "; ".join(f"#{s.n}: {_short(s.params)}" for s in front[:8])
+    legend = "; ".join(f"#{s.n}: {_short(s.params)}" for s in front[:12])
+    legend = "\n".join(textwrap.wrap(legend, 170))
     if legend:
         title += f"\nPareto: {legend}"
     if hidden:  # some run made no progress: no task time to place them at
