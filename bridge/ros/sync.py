@@ -2,10 +2,13 @@
 
 The paper's graph synchronised left and right *results* across nodes and fell to 1.15 Hz. Here
 the perception node receives both images and pairs them itself: a left and a right image with
-the same stamp (within ``tolerance_s``) make one ``StereoFrame``; an image whose partner has
-not come after ``max_wait_s`` is released alone (a left image as a mono frame with
-``right=None``, a right image dropped), so a lost right image never stalls the pipeline and a
-pair is never mixed from two exposures.
+the same stamp (within ``tolerance_s``) make one ``StereoFrame``. Each side's images arrive in
+stamp order, so an image whose partner side has already delivered a later stamp has lost its
+partner and is released alone at once (a left image as a mono frame with ``right=None``, a
+right image dropped); an image is also released when its own side has moved ``max_wait_s``
+past it (the partner stream stopped). A lost right image never stalls the pipeline, a pair is
+never mixed from two exposures, and a busy node whose executor delivers several left images
+before the right ones (both queues filled during a long detection) still pairs them all.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ class SyncConfig:
         0.001, 0.0, 1.0, "left and right stamps this close are one exposure, s"
     )
     max_wait_s: float = spec(
-        0.5, 0.0, 10.0, "an image whose partner has not come after this is released alone, s"
+        2.0, 0.0, 60.0, "an image is released alone once its own side is this far past it, s"
     )
     max_pending: int = spec(8, 1, 1000, "most unpaired images kept per side")
     process_unpaired_left: bool = spec(
@@ -50,6 +53,8 @@ class StereoSync:
         self.left_alone = 0
         self.right_dropped = 0
         self._index = 0
+        self._newest_left_s = -np.inf
+        self._newest_right_s = -np.inf
 
     def _match(self, stamp_s: float, other: dict[float, NDArray[np.uint8]]) -> float | None:
         best = None
@@ -68,36 +73,46 @@ class StereoSync:
 
     def add_left(self, stamp_s: float, image: NDArray[np.uint8]) -> list[StereoFrame]:
         """Offer a left image; returns the frames now complete (oldest first)."""
+        self._newest_left_s = max(self._newest_left_s, stamp_s)
         t = self._match(stamp_s, self._right)
         if t is not None:
             right = self._right.pop(t)
             self.paired += 1
-            return [*self._expire(stamp_s), self._frame(stamp_s, image, right)]
+            return [*self._expire(), self._frame(stamp_s, image, right)]
         self._left[stamp_s] = image
-        return self._expire(stamp_s)
+        return self._expire()
 
     def add_right(self, stamp_s: float, image: NDArray[np.uint8]) -> list[StereoFrame]:
         """Offer a right image; returns the frames now complete (oldest first)."""
+        self._newest_right_s = max(self._newest_right_s, stamp_s)
         t = self._match(stamp_s, self._left)
         if t is not None:
             left = self._left.pop(t)
             self.paired += 1
-            return [*self._expire(stamp_s), self._frame(t, left, image)]
+            return [*self._expire(), self._frame(t, left, image)]
         self._right[stamp_s] = image
-        return self._expire(stamp_s)
+        return self._expire()
 
-    def _expire(self, now_stamp_s: float) -> list[StereoFrame]:
-        """Release images older than ``max_wait_s`` behind the newest stamp seen."""
+    def _expire(self) -> list[StereoFrame]:
+        """Release the images whose partner can no longer come (see the module docstring)."""
         out: list[StereoFrame] = []
-        limit = now_stamp_s - self.cfg.max_wait_s
+        tol, wait = self.cfg.tolerance_s, self.cfg.max_wait_s
         for t in sorted(self._left):
-            if t < limit or len(self._left) > self.cfg.max_pending:
+            if (
+                t < self._newest_right_s - tol
+                or t < self._newest_left_s - wait
+                or len(self._left) > self.cfg.max_pending
+            ):
                 image = self._left.pop(t)
                 self.left_alone += 1
                 if self.cfg.process_unpaired_left:
                     out.append(self._frame(t, image, None))
         for t in sorted(self._right):
-            if t < limit or len(self._right) > self.cfg.max_pending:
+            if (
+                t < self._newest_left_s - tol
+                or t < self._newest_right_s - wait
+                or len(self._right) > self.cfg.max_pending
+            ):
                 del self._right[t]
                 self.right_dropped += 1
         return out

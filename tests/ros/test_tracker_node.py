@@ -43,7 +43,7 @@ def test_an_observation_newer_than_the_odometry_waits_for_its_pose():
         node = FishTrackerNode(EstimationConfig(), StereoRigConfig(), 3.8, pose_wait_s=1e9)
         published = []
         node.publish = published.append
-        t0 = node.get_clock().now().nanoseconds * 1e-9 - 0.7  # the frames are recent
+        t0 = node.get_clock().now().nanoseconds * 1e-9 - 0.9  # the frames are recent
         for k in range(10):
             node._on_odom(odom(t0 + 0.05 * k))  # poses up to t0 + 0.45 s
         node._on_obs(cloud(t0 + 0.40, 1.5))  # covered: tracked at once
@@ -61,7 +61,7 @@ def test_an_observation_newer_than_the_odometry_waits_for_its_pose():
         # Without odometry an observation is not held for ever: after pose_wait_s it is given
         # to the tracker, which refuses it with a counted reason.
         node.pose_wait_s = 0.0
-        node._on_obs(cloud(t0 + 5.0, 1.0))
+        node._on_obs(cloud(t0 + 0.8, 1.0))  # past, but 0.15 s beyond the newest pose
         assert not node._pending and node.tracker.rejected["frame_no_pose"] == 1
         node.destroy_node()
     finally:
