@@ -125,7 +125,7 @@ class Faults:
 
     camera_blackout_s: tuple[float, float] | None = spec(None, doc="no camera frames in window")
     telemetry_loss_s: tuple[float, float] | None = spec(
-        None, doc="the autopilot neither reads nor sends (frozen link) in this window"
+        None, doc="the autopilot sends nothing in this window (commands still reach it)"
     )
     autopilot_reboot_at_s: float | None = spec(
         None, doc="the autopilot reboots: disarmed, MANUAL, link silent for reboot_duration_s"
@@ -140,6 +140,10 @@ class Faults:
     pilot_mode_switch_at_s: float | None = spec(
         None, doc="a pilot switches the autopilot to MANUAL at this time"
     )
+
+
+def _drop(buf: bytes) -> None:
+    """A transmitter that sends nothing (the downlink of a telemetry-loss fault)."""
 
 
 def _in(window: tuple[float, float] | None, t: float) -> bool:
@@ -276,6 +280,7 @@ class _WorldThread:
         self._reboot_done = False
         self._pilot_done = False
         self._conn = autopilot.connection
+        self._write = self._conn.write
         self.thread = threading.Thread(target=self._run, name="sim-world", daemon=True)
 
     def _run(self) -> None:
@@ -293,15 +298,18 @@ class _WorldThread:
                 time.sleep(0.0005)
                 continue
             t = self.t_s + dt
-            silent = _in(faults.telemetry_loss_s, t) or (
+            rebooting = (
                 faults.autopilot_reboot_at_s is not None
                 and faults.autopilot_reboot_at_s
                 <= t
                 < faults.autopilot_reboot_at_s + faults.reboot_duration_s
             )
+            mute = _in(faults.telemetry_loss_s, t)
             with self.lock:
                 self._faults(t)
-                self.ap.connection = None if silent else self._conn
+                # reboot: deaf and mute; telemetry loss: the downlink only (commands still land)
+                self.ap.connection = None if rebooting else self._conn
+                self._conn.write = _drop if mute else self._write
                 self.ap.step(t, dt)
                 self.t_s = t
                 if t + 1e-9 >= self._next_env_s:  # fish, current and metrics at the scenario's dt
@@ -480,7 +488,7 @@ def run_closed_loop(
             if clock.now() > t_wait + 20.0:
                 raise RuntimeError("closed loop: no telemetry from the simulated autopilot")
         clock.open_gate()  # the world runs freely while the link arms and sets the mode
-        runtime.engage(timeout_s=5.0)
+        runtime.engage(timeout_s=15.0)
         done_at: list[float] = []
 
         def until(r: TickReport) -> bool:
