@@ -17,12 +17,12 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("sim_tests.cli_sim", "run a simulated scenario and write metrics, report and plots"),
     "plan-demo": ("planner.cli_plan", "the MPC flying a mission among synthetic fish"),
+    "perceive": ("perception.cli_perceive", "3D fish positions from a stereo recording"),
     "evaluate": (
         "perception.evaluate_cli",
         "run several perception pipelines on recordings: the paper's tables and plots",
     ),
-    "perceive": ("perception.cli_perceive", "3D fish positions from a stereo recording"),
-    "calib": ("perception.cli_calib", "check a stereo calibration: `fishaware calib check FILE...`"),
+    "calib": ("perception.cli_calib", "check a stereo calibration: `fishaware calib check FILE`"),
     "ros": ("bridge.ros.launch", "ROS 2 Jazzy node graph: `fishaware ros launch [--sim]`"),
     "sim-autopilot": (
         "sim_tests.autopilot.cli",
