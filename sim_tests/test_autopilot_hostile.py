@@ -46,12 +46,19 @@ def test_garbage_and_impostors_change_nothing(enforce):
             raw.sendto(bytes(bad), to)
             if i % 10 == 0:
                 time.sleep(0.02)  # let the 50 Hz autopilot drain its socket buffer
-        time.sleep(0.1)
+        # let the autopilot drain its socket: a starved reader on a busy machine would have the
+        # kernel drop the datagrams below, which the counters are checked against
+        t_drain = time.monotonic()
+        n_bad = -1
+        while n_bad != srv.snapshot()["counters"]["bad_data"] and time.monotonic() - t_drain < 3:
+            n_bad = srv.snapshot()["counters"]["bad_data"]
+            time.sleep(0.1)
         for _ in range(3):  # the stream parser resynchronises on whole packets
             raw.sendto(good, to)
         for _ in range(5):  # duplicated and out-of-order (seq going backwards)
             raw.sendto(sticks, to)
             raw.sendto(good, to)
+            time.sleep(0.005)
         if enforce:
             raw.sendto(arm, to)
         time.sleep(0.5)

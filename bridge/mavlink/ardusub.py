@@ -79,6 +79,13 @@ def open_connection(url: str, cfg: MavlinkConfig, key: bytes | None) -> Any:
     if url.startswith("tcp:"):
         kwargs["retries"] = 0
     conn = mavutil.mavlink_connection(url, **kwargs)
+    if isinstance(conn, mavutil.mavtcp):
+        # pymavlink prints and keeps reading a closed TCP stream (a busy loop until we reopen);
+        # mark it dead instead: the receiver then idles and the link reopens it.
+        def dead() -> None:
+            conn.dead = True
+
+        conn.handle_eof = conn.handle_disconnect = dead
     if key is not None:
         conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
     return conn
@@ -216,7 +223,7 @@ class ArduSubLink:
     def _rx_loop(self) -> None:
         while not self._stop.is_set():
             conn = self._conn
-            if conn is None:
+            if conn is None or getattr(conn, "dead", False):
                 time.sleep(0.02)
                 continue
             try:
