@@ -288,23 +288,29 @@ def test_local_processes_half_then_full_grid(tmp_path):
     t1 = time.perf_counter()
     assert len(first.executed) == 1
     full = sweep_from_mapping(
-        {**_TINY, "loop": ["closed_loop", "open_loop"],
+        {**_TINY, "loop": ["closed_loop", "open_loop", "closed_loop_unaware"],
          "grid": {"standoff_body_lengths": [3.0, 5.0]}}, "full",
     )  # fmt: skip
     second = run_sweep(full, out, workers=2, progress=False, plots=True)
     t2 = time.perf_counter()
-    print(f"half grid {t1 - t0:.1f} s, rest of the grid (2 runs on 2 processes) {t2 - t1:.1f} s")
+    print(f"half grid {t1 - t0:.1f} s, rest of the grid (3 runs on 2 processes) {t2 - t1:.1f} s")
     assert second.already_done == first.executed
     by_key = {r.key: r for r in expand(full).runs}
     assert {(by_key[k].loop, by_key[k].params) for k in second.executed} == {
         ("closed_loop", (("standoff_body_lengths", 5.0),)), ("open_loop", None),
+        ("closed_loop_unaware", (("standoff_body_lengths", 3.8),)),  # the fixed (default) set
     }  # fmt: skip
     rows = _results(out)
-    assert len(rows) == 3 and rows[0]["key"] == first.executed[0]
+    assert len(rows) == 4 and rows[0]["key"] == first.executed[0]
     _check_closed_rows(rows, {3.0, 5.0})
+    (unaware,) = [r for r in rows if r["loop"] == "closed_loop_unaware"]
+    cols = ("task_progress", "time_below_standoff_fraction", "min_clearance_body_lengths",
+            "command_rate_hz")  # fmt: skip
+    print("fish-unaware closed loop:", {c: unaware[c] for c in cols})
+    assert float(unaware["command_rate_hz"]) == pytest.approx(10.0, rel=0.1)
     summary = (out / "summary.csv").read_text()
     print(summary)
-    assert sum(1 for s in second.summary if s.scope == "all") == 3
+    assert sum(1 for s in second.summary if s.scope == "all") == 4
     assert any(s.pareto for s in second.summary if s.scope == "all")
     png = out / "tradeoff.png"
     assert png.stat().st_size > 10_000
