@@ -191,8 +191,13 @@ class _Client:
         self.right = n.create_publisher(Image, common.RIGHT_IMAGE, common.IMAGE_QOS)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(n)
-        self._spin = threading.Thread(target=self.executor.spin, daemon=True)
+        self._stop = threading.Event()
+        self._spin = threading.Thread(target=self._loop, daemon=True)
         self._spin.start()
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():  # ended by close(), not by executor.shutdown()
+            self.executor.spin_once(timeout_sec=0.1)
 
     def _rec(self, key: str) -> Any:
         from bridge.ros import convert
@@ -221,6 +226,8 @@ class _Client:
     def close(self) -> None:
         import rclpy
 
+        self._stop.set()
+        self._spin.join(timeout=5.0)
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.shutdown()
