@@ -15,6 +15,7 @@ from perception.calib_io import load_calibration
 from perception.calibration import CalibrationError
 from perception.cli_calib import add_calibration_arguments
 from perception.detector import GROUND_TRUTH_FILE, Detector, GroundTruthDetector
+from perception.monodepth import ScaleFit
 from perception.offline import (
     RecordingWriter,
     SourceError,
@@ -24,7 +25,8 @@ from perception.offline import (
     frames_two_videos,
 )
 from perception.onnx_detector import ModelError, OnnxDetector
-from perception.runner import Perception, PerceptionConfig
+from perception.routes import RoutesConfig
+from perception.runner import ROUTES, Perception, PerceptionConfig, RouteName
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,9 +40,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_calibration_arguments(parser)
     parser.add_argument("--detector", type=Path, help="Ultralytics ONNX model (detect or segment)")
     parser.add_argument(
-        "--pipeline", choices=("segment_depth", "bbox_depth", "feature"), default="segment_depth"
+        "--pipeline",
+        choices=(*ROUTES, "depth_anything"),
+        default=None,
+        help="depth route (default: the config's perception.route, segment_depth); monocular "
+        "(alias depth_anything) needs --depth-model or perception_routes.mono.model_path",
     )
-    parser.add_argument("--config", type=Path, help="YAML with a 'perception' section")
+    parser.add_argument(
+        "--depth-model", type=Path, help="monocular depth ONNX model (--pipeline monocular)"
+    )
+    parser.add_argument(
+        "--depth-output", choices=("inverse", "depth"), help="its output: inverse depth or depth"
+    )
+    parser.add_argument(
+        "--mono-fit-from",
+        choices=("segment_depth", "bbox_depth", "feature"),
+        help="monocular: stereo route whose depths the scale fit uses",
+    )
+    parser.add_argument(
+        "--config", type=Path, help="YAML with 'perception' and 'perception_routes' sections"
+    )
     parser.add_argument("--out", type=Path, default=Path("perceive_out"), help="output folder")
     parser.add_argument("--fps", type=float, default=25.0, help="frame rate when unknown, Hz")
     parser.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
@@ -62,13 +81,27 @@ def run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
+    last_fit: ScaleFit | None = None
     try:
         calib = load_calibration(args.calib, args.translation_unit, args.image_size)
-        cfg = PerceptionConfig()
+        cfg, routes = PerceptionConfig(), RoutesConfig()
         if args.config is not None:
             cfg = load(PerceptionConfig, args.config, "perception")
-        if args.pipeline != "feature":
-            cfg = replace(cfg, depth=replace(cfg.depth, pipeline=args.pipeline))
+            routes = load(RoutesConfig, args.config, "perception_routes")
+        if args.pipeline is not None:
+            route: RouteName = "monocular" if args.pipeline == "depth_anything" else args.pipeline
+            cfg = replace(cfg, route=route)
+            if route in ("segment_depth", "bbox_depth"):
+                cfg = replace(cfg, depth=replace(cfg.depth, pipeline=args.pipeline))
+        if args.mono_fit_from is not None:
+            cfg = replace(cfg, mono_fit_from=args.mono_fit_from)
+        if args.depth_model is not None:
+            routes = replace(routes, mono=replace(routes.mono, model_path=str(args.depth_model)))
+        if args.depth_output is not None:
+            routes = replace(routes, mono=replace(routes.mono, output=args.depth_output))
+        pipeline = cfg.route
+        if pipeline == "segment_depth" and cfg.depth.pipeline == "bbox_depth":
+            pipeline = "bbox_depth"
         detector: Detector
         if args.detector is not None:
             detector = OnnxDetector(args.detector, cfg.detector)
@@ -101,15 +134,11 @@ def run(args: argparse.Namespace) -> int:
                 count_frames("images", args.images),
             )
         print(f"detector: {detector.name}")
-        print(f"pipeline: {args.pipeline}; calibration: {calib.source}")
-        perception = Perception(calib, detector, cfg)
-        if args.pipeline == "feature":  # the feature-matching route (docs/perception_routes.md)
-            from perception.routes import RoutesConfig, make_stereo_route
-
-            perception.depth = make_stereo_route("feature", calib, RoutesConfig())
-        writer = RecordingWriter(
-            args.out, detector.name, args.pipeline, not args.no_video, args.fps
-        )
+        fit_txt = f" (scale fit to {cfg.mono_fit_from})" if pipeline == "monocular" else ""
+        print(f"pipeline: {pipeline}{fit_txt}; calibration: {calib.source}")
+        source = str(args.config) if args.config is not None else "command line"
+        perception = Perception(calib, detector, cfg, routes, source)
+        writer = RecordingWriter(args.out, detector.name, pipeline, not args.no_video, args.fps)
         if args.max_frames is not None and total is not None:
             total = min(total, args.max_frames)
         for i, frame in enumerate(tqdm(frames, total=total, unit="frame", file=sys.stderr)):
@@ -125,12 +154,21 @@ def run(args: argparse.Namespace) -> int:
                     file=sys.stderr,
                 )
                 return 1
-            writer.add(frame, perception.step(frame))
+            result = perception.step(frame)
+            if result.mono is not None:
+                last_fit = result.mono.fit
+            writer.add(frame, result)
+        perception.close()
         s = writer.close()
     except (CalibrationError, ConfigError, ModelError, SourceError) as exc:
         print(f"perceive: {exc}", file=sys.stderr)
         return 1
     mean, sd = s["min_distance_mean_m"], s["min_distance_sd_m"]
+    if last_fit is not None:
+        print(
+            f"monocular scale fit: {'ok' if last_fit.ok else 'none yet'}, "
+            f"{last_fit.n_pairs} pairs, rms relative residual {last_fit.rms_rel_residual:.4f}"
+        )
     print(
         f"frames {s['frames']}, with fish {s['frames_with_fish']}, "
         f"fish observations {s['fish_observations']}"

@@ -20,7 +20,7 @@ Here:
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Protocol
 
@@ -314,11 +314,13 @@ class MonoStats:
         raw: (n,) robust model value of each fin.
         stereo_depth_m: (n,) stereo depth paired with it (NaN where none).
         fit: the scale fit used for this frame's depths.
+        left_index: (m,) the left detection behind each observation row.
     """
 
     raw: FloatArray
     stereo_depth_m: FloatArray
     fit: ScaleFit
+    left_index: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
 class MonoDepth:
@@ -409,4 +411,4 @@ class MonoDepth:
             bl_sigma,
             sel.gt_fish_id,
         )
-        return obs, MonoStats(raw, zs, fit)
+        return obs, MonoStats(raw, zs, fit, keep.astype(np.int64))

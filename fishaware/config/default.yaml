@@ -113,6 +113,9 @@ perception:
       min_search_ncc: 0.6
       refine_radius_px: 3.0
       min_refine_ncc: 0.5
+  route: segment_depth        # segment_depth | bbox_depth | feature | monocular (docs/perception_routes.md)
+  mono_fit_from: segment_depth  # monocular: stereo route whose depths its scale fit uses
+  segmenter: classical        # classical (in-box) | sam (perception_routes.sam encoder/decoder)
 
 # Planner (planner/, docs/planner.md): the fish-aware MPC. The vehicle radius in every
 # standoff is vehicle_body.hull_radius_m; the pen here must match the simulator's pen.
