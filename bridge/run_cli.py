@@ -54,7 +54,8 @@ from perception.calibration import CalibrationError
 from perception.cli_calib import add_calibration_arguments
 from perception.detector import Detector, GroundTruthDetector
 from perception.onnx_detector import ModelError, OnnxDetector
-from perception.runner import Perception, PerceptionConfig
+from perception.routes import RoutesConfig
+from perception.runner import Perception, PerceptionConfig, check_route_models
 from planner.config import PlannerConfig
 from planner.mpc import Planner
 
@@ -90,6 +91,7 @@ class _Configs:
     runtime: RuntimeConfig
     mavlink: MavlinkConfig
     run: RunConfig
+    perception_routes: RoutesConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -159,6 +161,7 @@ def _load_configs(args: argparse.Namespace) -> _Configs:
         section(RuntimeConfig, "runtime"),
         mav,
         section(RunConfig, "run"),
+        section(RoutesConfig, "perception_routes"),
     )
 
 
@@ -224,6 +227,8 @@ def run(args: argparse.Namespace) -> int:
         cfg = _load_configs(args)
         calib = load_calibration(args.calib, args.translation_unit, args.image_size)
         detector = _detector(args.detector, cfg.perception)
+        source = str(args.config) if args.config is not None else "default config"
+        check_route_models(cfg.perception, cfg.perception_routes, source)
         size = (calib.image_width_px, calib.image_height_px)
         fps = args.fps if args.fps is not None else cfg.rig.fps
         camera = open_camera(args.camera, args.camera_right, fps, args.loop, size)
@@ -273,7 +278,7 @@ def _run(
         _say(f"preflight FAIL at {link.url}: {'; '.join(failed)}; not starting")
         return EXIT_FAILED
     _say("preflight ok")
-    perception = Perception(calib, detector, cfg.perception)
+    perception = Perception(calib, detector, cfg.perception, cfg.perception_routes)
     source = LiveObservationSource(
         camera,
         perception,

@@ -21,6 +21,7 @@ import numpy as np
 from fishaware.types import FishObservations
 from perception.calibration import StereoCalibration
 from perception.detector import GroundTruthDetector
+from perception.routes import RoutesConfig
 from perception.runner import Perception, PerceptionConfig
 from sim_tests.render import WaterOptics, render_stereo, to_record
 from sim_tests.world import World
@@ -37,6 +38,7 @@ class RenderedPerception:
         render_every: int = 10,
         max_range_m: float = 6.0,
         scale: float = 0.5,
+        routes: RoutesConfig | None = None,
     ) -> None:
         self.world = world
         if scale != 1.0:  # same field of view at a lower resolution: the same geometry, cheaper
@@ -55,7 +57,8 @@ class RenderedPerception:
         vis = world.cfg.observation.visibility_m
         self.water = WaterOptics.clear() if vis >= 5.0 else WaterOptics.turbid()
         self.rng = np.random.default_rng(world.seed + 31337)
-        self.perception = Perception(calib, GroundTruthDetector([]), cfg)
+        # cfg.route picks the depth route; routes names its models (perception_routes).
+        self.perception = Perception(calib, GroundTruthDetector([]), cfg, routes)
         self.frames = 0
         self.rendered = 0
 

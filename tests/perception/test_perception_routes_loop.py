@@ -248,3 +248,32 @@ def test_perceive_cli_monocular_pipeline(tmp_path, depth_onnx, capsys):
     rc = fishaware_main([*args, "--pipeline", "monocular"])
     err = capsys.readouterr().err
     assert rc == 1 and "perception_routes.mono.model_path: expected a monocular depth" in err
+
+
+def test_fishaware_run_refuses_a_route_without_its_model_before_connecting(tmp_path, capsys):
+    """``fishaware run`` checks the route's model files with the rest of its input."""
+    import cv2
+
+    from fishaware.cli import main as fishaware_main
+    from perception.calib_io import save_project
+
+    calib = StereoCalibration.from_rig(StereoRigConfig()).scaled(0.05)  # 96x60
+    save_project(calib, tmp_path / "calib.yaml")
+    rec = tmp_path / "rec"
+    for side in ("left", "right"):
+        (rec / side).mkdir(parents=True)
+        img = np.zeros((calib.image_height_px, calib.image_width_px, 3), np.uint8)
+        cv2.imwrite(str(rec / side / "0.png"), img)
+    (rec / "ground_truth.jsonl").write_text('{"index": 0, "stamp_s": 0.0}\n')
+    cfg = tmp_path / "routes.yaml"
+    cfg.write_text("perception:\n  route: monocular\n", encoding="utf-8")
+    rc = fishaware_main(
+        ["run", "--mavlink", "udpout:127.0.0.1:9", "--camera", str(rec), "--calib",
+         str(tmp_path / "calib.yaml"), "--detector", f"ground-truth:{rec}", "--out",
+         str(tmp_path / "runs"), "--config", str(cfg)]
+    )  # fmt: skip
+    out = capsys.readouterr().out
+    print(out)
+    assert rc == 2
+    assert "routes.yaml: perception_routes.mono.model_path: expected a monocular depth" in out
+    assert not (tmp_path / "runs").exists()  # refused before a run folder or a link
