@@ -247,7 +247,7 @@ def ros_graph(L: np.ndarray, R: np.ndarray, work: Path, rates_hz: list[float], s
     )  # fmt: skip
     os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    cmd = [sys.executable, "-m", "fishaware.cli", "ros", "launch", "--sim",
+    cmd = [sys.executable, "-m", "fishaware.cli", "ros", "launch", "--sim", "--scenario", "none",
            "--detector", "bench_ros:make_detector", "--duration", "600"]  # fmt: skip
     proc = subprocess.Popen(
         cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT

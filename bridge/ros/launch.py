@@ -5,7 +5,10 @@ in parallel). One SIGINT/SIGTERM shuts the executor down, stops the vehicle thro
 and closes it (the signals are taken synchronously by the main thread, see ``wait_for_stop``).
 Without ``--sim`` the graph reads a recording (``--source``) or subscribes to camera topics
 published by someone else, and talks to the autopilot at ``--url``; with ``--sim`` it
-starts the simulated ArduSub on a free loopback port and flies it.
+starts the simulated ArduSub on a free loopback port and flies it: in a scenario's world
+(``--scenario``, default net_inspection; ``sim_tests/ros_sim.py``), whose fish reach the graph
+from the observation model on the perception node's topic and whose metrics go to
+``--metrics-out`` at stop, or (``--scenario none``) as a bare vehicle at 5 m depth.
 """
 
 from __future__ import annotations
@@ -40,6 +43,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--url", default=None, help="autopilot link URL (pymavlink syntax)")
     p.add_argument("--no-vehicle", action="store_true", help="start without a vehicle link")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument(
+        "--scenario",
+        default="net_inspection",
+        help="--sim: the simulator scenario whose world the simulated ArduSub flies (a shipped "
+        "name or a YAML file; its rig, vehicle, mission and pen replace the config's), with "
+        "fish observations from its observation model unless --detector is given; 'none': a "
+        "bare vehicle at 5 m depth and no fish source",
+    )
+    p.add_argument("--seed", type=int, default=None, help="--sim: the world's random seed")
+    p.add_argument(
+        "--metrics-out",
+        default=None,
+        help="--sim with a scenario: write the run's metrics (sim_tests/metrics.py) here at stop",
+    )
 
 
 def _config(path: str | None) -> dict[str, Any]:
@@ -89,17 +106,31 @@ def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
     rig = _section(data, "rig", StereoRigConfig, src)
     body = _section(data, "vehicle_body", VehicleBodyConfig, src)
     planner_cfg = _section(data, "planner", PlannerConfig, src)
+    mission = _section(data, "mission", MissionConfig, src)
+    detector = _detector(args.detector)
+    sim, glue = None, None
+    if args.sim and str(args.scenario).lower() != "none":
+        # Loaded by name: bridge never imports sim_tests (import-linter), the CLI loads it.
+        glue = importlib.import_module("sim_tests.ros_sim")
+        scenario = glue.load(args.scenario)
+        rig, body, mission = scenario.rig, scenario.vehicle.body, scenario.mission
+        planner_cfg = glue.planner_config(scenario, planner_cfg)
+        sim = glue.SimWorld(scenario, args.seed, fish=detector is None)
+        if args.metrics_out is not None:
+            sim.metrics_out = args.metrics_out
+    elif args.metrics_out is not None:
+        raise ValueError("--metrics-out: needs --sim with a scenario")
+    planner = nodes.PlannerNode(planner_cfg, body, mission)
     graph: list[Any] = [
         nodes.FishTrackerNode(
             _section(data, "estimation", EstimationConfig, src),
             rig,
             planner_cfg.standoff_body_lengths,
         ),
-        nodes.PlannerNode(planner_cfg, body, _section(data, "mission", MissionConfig, src)),
+        planner,
         nodes.AnnotatedImageNode(),
     ]
     calib = StereoCalibration.from_rig(rig)
-    detector = _detector(args.detector)
     if detector is not None:
         depth = _section(data.get("perception", {}) or {}, "depth", DepthConfig, src)
         graph.append(nodes.PerceptionNode(detector, calib, depth))
@@ -108,7 +139,12 @@ def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
         graph.append(nodes.StereoSourceNode(frames, calib, args.fps))
     closers: list[Any] = []
     link = None
-    if args.sim:
+    if sim is not None and glue is not None:
+        graph.append(glue.SimFishNode(sim))
+        sim.progress, sim.complete = glue.progress_of(planner)
+        closers.append(sim.start())  # stopped after the link: it writes the metrics
+        link = _connect(sim.client_url)
+    elif args.sim:
         ap = importlib.import_module("sim_tests.autopilot")
         server = ap.start_sim_autopilot()
         closers.append(server)

@@ -21,7 +21,8 @@ pytestmark = pytest.mark.ros
 def graph(tmp_path_factory):
     cfg = small_config(tmp_path_factory.mktemp("ros") / "cfg.yaml")
     proc = start_launch(
-        "--sim", "--config", str(cfg), "--detector", "tests.ros.graph_helpers:BlobDetector",
+        "--sim", "--scenario", "none", "--config", str(cfg),
+        "--detector", "tests.ros.graph_helpers:BlobDetector",
         "--duration", "90",
     )  # fmt: skip
     yield proc
