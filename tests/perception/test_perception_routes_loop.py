@@ -221,8 +221,7 @@ def test_perceive_cli_monocular_pipeline(tmp_path, depth_onnx, capsys):
         [*args, "--no-video", "--pipeline", "depth_anything", "--depth-model", str(depth_onnx)]
     )
     text = capsys.readouterr().out
-    print(text)
-    assert rc == 0
+    assert rc == 0, text
     assert "pipeline: monocular (scale fit to segment_depth)" in text
     assert "monocular scale fit: ok" in text
     summary = json.loads((out / "summary.json").read_text())
@@ -241,12 +240,16 @@ def test_perceive_cli_monocular_pipeline(tmp_path, depth_onnx, capsys):
             for w in rows
         ]
     )
-    print(f"perceive monocular: {len(rel)} observations, depth error median {np.median(rel):.4f}")
     assert len(rel) >= 12
     assert np.median(rel) < 0.05 and np.percentile(rel, 90) < 0.10
     # Without a model the monocular pipeline is refused with the key to set.
     rc = fishaware_main([*args, "--pipeline", "monocular"])
     err = capsys.readouterr().err
+    print(text)
+    print(
+        f"perceive monocular: {len(rel)} observations, depth error median {np.median(rel):.4f}"
+        f" p90 {np.percentile(rel, 90):.4f}"
+    )
     assert rc == 1 and "perception_routes.mono.model_path: expected a monocular depth" in err
 
 
