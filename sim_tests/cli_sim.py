@@ -115,6 +115,8 @@ def _closed(args: argparse.Namespace, cfg: Any, seed: int, duration: float, out:
         comps.runtime,
         out,
         on_tick,
+        perception_cfg=comps.perception,
+        routes=comps.perception_routes,
     )
 
 
@@ -130,7 +132,13 @@ def run(args: argparse.Namespace) -> int:
         if args.config is not None:
             from bridge.settings import load_settings
 
-            load_settings(args.config)
+            settings = load_settings(args.config)
+            if args.render:  # the rendered loop's depth route needs its model files
+                from perception.runner import check_route_models
+
+                check_route_models(
+                    settings.perception, settings.perception_routes, str(args.config)
+                )
     except ConfigError as exc:
         print(f"fishaware sim: {exc}", file=sys.stderr)
         return 2

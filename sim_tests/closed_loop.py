@@ -47,6 +47,7 @@ from fishaware.types import FishForecast, FishObservations, VehicleState
 from perception.bytetrack import ByteTracker
 from perception.calibration import StereoCalibration
 from perception.depth import observations_from_detections
+from perception.routes import RoutesConfig
 from perception.runner import PerceptionConfig
 from planner.config import PlannerConfig
 from planner.mpc import Planner
@@ -399,6 +400,8 @@ def run_closed_loop(
     runtime_cfg: RuntimeConfig | None = None,
     out_dir: Path | None = None,
     on_tick: Any = None,
+    perception_cfg: PerceptionConfig | None = None,
+    routes: RoutesConfig | None = None,
 ) -> ClosedLoopResult:
     """Fly ``cfg``'s mission with the real runtime against the simulated autopilot.
 
@@ -412,6 +415,9 @@ def run_closed_loop(
         runtime_cfg: runtime settings (default if None).
         out_dir: where to write the MCAP recording and the link's .tlog (None: no recording).
         on_tick: called with each ``TickReport`` (progress bars).
+        perception_cfg: ``render`` mode: the perception section (its ``route`` picks the depth
+            route; default settings if None).
+        routes: ``render`` mode: the perception_routes section (route models; default if None).
     """
     loop = loop or ClosedLoopConfig()
     seed = cfg.seed if seed is None else int(seed)
@@ -430,7 +436,7 @@ def run_closed_loop(
     if loop.perception == "render":
         from sim_tests.render_loop import RenderedPerception
 
-        render_pipeline = RenderedPerception(world, calib, pcfg)
+        render_pipeline = RenderedPerception(world, calib, perception_cfg or pcfg, routes=routes)
 
     def perceive(t: float) -> FishObservations | None:
         if render_pipeline is not None:

@@ -280,3 +280,41 @@ def test_fishaware_run_refuses_a_route_without_its_model_before_connecting(tmp_p
     assert rc == 2
     assert "routes.yaml: perception_routes.mono.model_path: expected a monocular depth" in out
     assert not (tmp_path / "runs").exists()  # refused before a run folder or a link
+
+
+def test_rendered_closed_loop_perception_runs_the_configured_route():
+    """``fishaware sim --render``'s perception stage takes the route from its config."""
+    from perception.features import FeatureDepth
+    from sim_tests.render_loop import RenderedPerception
+    from sim_tests.scenario import load_scenario
+    from sim_tests.world import World
+
+    scenario = load_scenario("school_at_vehicle")
+    z: dict[str, dict[int, float]] = {}
+    for route in ("segment_depth", "feature"):
+        calib = StereoCalibration.from_rig(scenario.rig)
+        rp = RenderedPerception(World(scenario, 3), calib, PerceptionConfig(route=route))
+        assert isinstance(rp.perception.depth, FeatureDepth) == (route == "feature")
+        obs = rp.observe(0.0)
+        assert obs is not None and obs.gt_fish_id is not None
+        z[route] = dict(zip(obs.gt_fish_id.tolist(), obs.position_m[:, 2], strict=True))
+    common = sorted(set(z["segment_depth"]) & set(z["feature"]))
+    rel = np.array([abs(z["feature"][k] / z["segment_depth"][k] - 1.0) for k in common])
+    print(
+        f"rendered loop: feature vs segment_depth, {len(common)} fins, median {np.median(rel):.4f}"
+    )
+    assert len(common) >= 5
+    assert np.median(rel) < 0.05
+
+
+def test_fishaware_sim_render_refuses_a_route_without_its_model(tmp_path, capsys):
+    from fishaware.cli import main as fishaware_main
+
+    cfg = tmp_path / "sim.yaml"
+    cfg.write_text("perception:\n  route: monocular\n", encoding="utf-8")
+    rc = fishaware_main(["sim", "--render", "--config", str(cfg), "--out", str(tmp_path / "runs")])
+    err = capsys.readouterr().err
+    print(err)
+    assert rc == 2
+    assert "sim.yaml: perception_routes.mono.model_path: expected a monocular depth" in err
+    assert not (tmp_path / "runs").exists()
