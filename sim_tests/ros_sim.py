@@ -44,6 +44,7 @@ from planner.config import PlannerConfig
 from sim_tests.autopilot.config import SimAutopilotConfig
 from sim_tests.autopilot.endpoint import SimAutopilot
 from sim_tests.autopilot.server import bound_port, open_endpoint
+from sim_tests.closed_loop import _planner_config
 from sim_tests.metrics import MetricsRecorder
 from sim_tests.scenario import ScenarioConfig, load_scenario
 from sim_tests.world import World
@@ -55,13 +56,8 @@ def load(name_or_path: str) -> ScenarioConfig:
 
 
 def planner_config(cfg: ScenarioConfig, base: PlannerConfig) -> PlannerConfig:
-    """The planner's pen and depth limits from the scenario (as the closed loop sets them)."""
-    return dataclasses.replace(
-        base,
-        pen_centre_m=(float(cfg.pen.centre_m[0]), float(cfg.pen.centre_m[1])),
-        pen_radius_m=cfg.pen.radius_m,
-        max_depth_m=min(base.max_depth_m, cfg.pen.depth_m - 0.5),
-    )
+    """The planner's pen and depth limits from the scenario (the closed loop's own rule)."""
+    return _planner_config(cfg, base)
 
 
 class SimWorld:
