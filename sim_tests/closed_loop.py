@@ -275,6 +275,7 @@ class _WorldThread:
         self.truth: list[tuple[float, np.ndarray, np.ndarray]] = []
         self._rng = np.random.default_rng(world.seed + 7919)
         self._next_frame_s = 0.0
+        self.recording = True
         self.env_dt = max(world.cfg.dt_s, cfg.physics_dt_s)
         self._next_env_s = self.env_dt
         self._last_env_s = 0.0
@@ -319,10 +320,11 @@ class _WorldThread:
                     self._next_env_s += self.env_dt
                     w = self.world
                     w.step_environment(env_dt)
-                    self.recorder.record(
-                        t, env_dt, w.vehicle_shape(), w.vehicle.yaw_rad, w.school,
-                        w.static_objects, self.progress(),
-                    )  # fmt: skip
+                    if self.recording:  # the run's metrics end when the runtime's loop ends
+                        self.recorder.record(
+                            t, env_dt, w.vehicle_shape(), w.vehicle.yaw_rad, w.school,
+                            w.static_objects, self.progress(),
+                        )  # fmt: skip
                 if t + 1e-9 >= self._next_frame_s:
                     self._next_frame_s += frame_dt
                     self._camera(t)
@@ -516,6 +518,7 @@ def run_closed_loop(
                 on_tick(r)
 
         runtime.run(clock.now, clock.sleep, until=until, on_tick=tick)
+        wt.recording = False
         clock.open_gate()
         link.stop()
         clock.sleep(0.3)

@@ -161,14 +161,19 @@ def test_sim_cli_writes_metrics_report_and_plots(tmp_path: Path):
     files = sorted(p.name for p in run.iterdir())
     m = json.loads((run / "metrics.json").read_text())
     print(f"\n{run.name}: {files}; duration {m['duration_s']:.1f} s")
+    # closed loop by default: the runtime flew the simulated ArduSub and recorded both sides
     assert files == [
         "clearance.png",
+        "command.json",
         "distance_histogram.png",
+        "link.tlog",
         "metrics.json",
         "report.md",
+        "run.mcap",
         "top_view.png",
     ]
-    assert m["duration_s"] == pytest.approx(8.0) and m["seed"] == 2
+    assert m["controller"] == "closed_loop" and m["closed_loop"]["command_path"] == "guided"
+    assert m["duration_s"] == pytest.approx(8.0, abs=0.3) and m["seed"] == 2
     for key in (
         "min_clearance_body_lengths",
         "time_below_standoff_fraction",
