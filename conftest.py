@@ -1,10 +1,17 @@
-"""Test-wide environment: loopback-only DDS, one ROS domain per run, MAVLink 2, ardupilotmega."""
+"""Test-wide environment: loopback DDS, a ROS domain per run and xdist worker, MAVLink 2."""
 
 import os
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-# One ROS domain per test run (and per xdist worker), so parallel runs never see each other.
-_worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0").lstrip("gw") or "0"
-os.environ.setdefault("ROS_DOMAIN_ID", str(100 + (os.getpid() + int(_worker)) % 100))
+os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+# Under xdist the controller imports this first and its workers inherit its environment, so
+# each worker moves to its own domain (37 is coprime with 100: workers get distinct domains),
+# or two graph tests running at once would hear each other.
+_worker = os.environ.get("PYTEST_XDIST_WORKER")
+if _worker is not None:
+    _base = int(os.environ["ROS_DOMAIN_ID"])
+    os.environ["ROS_DOMAIN_ID"] = str(
+        100 + (_base - 100 + 37 * int(_worker.lstrip("gw") or "0")) % 100
+    )
 os.environ["MAVLINK20"] = "1"
 os.environ["MAVLINK_DIALECT"] = "ardupilotmega"
