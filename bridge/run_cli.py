@@ -45,6 +45,7 @@ from bridge.recording import McapRecorder
 from bridge.runtime import Runtime, RuntimeConfig, TickReport
 from bridge.watchdog import RuntimeMode
 from estimation import EstimationConfig, FishTracker
+from fishaware import rundir
 from fishaware.config import ConfigError, load, load_yaml, spec, to_mapping
 from fishaware.config import from_mapping as config_from_mapping
 from fishaware.mission import MissionConfig
@@ -179,17 +180,8 @@ def _detector(spec_text: str, cfg: PerceptionConfig) -> Detector:
 
 
 def new_run_dir(parent: Path, now: datetime) -> Path:
-    """A folder that did not exist before: ``<parent>/<date>-<time>_run[_k]``."""
-    base = f"{now:%Y%m%d-%H%M%S}_run"
-    parent.mkdir(parents=True, exist_ok=True)
-    for k in range(1, 10000):
-        d = parent / (base if k == 1 else f"{base}_{k}")
-        try:
-            d.mkdir()
-        except FileExistsError:
-            continue
-        return d
-    raise RuntimeError(f"could not create a new run folder under {parent}")
+    """A new folder ``<parent>/<date>-<time>_run[_k]`` (see ``fishaware.rundir``)."""
+    return rundir.new_run_dir(parent, "run", now)
 
 
 def _say(text: str) -> None:

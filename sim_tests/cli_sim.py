@@ -18,6 +18,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from fishaware import rundir
 from fishaware.config import ConfigError
 from sim_tests.scenario import DEFAULT_SCENARIO, load_scenario, scenario_names
 
@@ -63,17 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def new_run_dir(parent: Path, scenario: str, seed: int, now: datetime) -> Path:
-    """A run folder that did not exist before: ``<parent>/<timestamp>_<scenario>_s<seed>[_k]``."""
-    base = f"{now:%Y%m%d-%H%M%S}_{scenario}_s{seed}"
-    parent.mkdir(parents=True, exist_ok=True)
-    for k in range(1, 10000):
-        d = parent / (base if k == 1 else f"{base}_{k}")
-        try:
-            d.mkdir()
-        except FileExistsError:
-            continue
-        return d
-    raise RuntimeError(f"could not create a new run folder under {parent}")
+    """A new folder ``<parent>/<timestamp>_<scenario>_s<seed>[_k]`` (see ``fishaware.rundir``)."""
+    return rundir.new_run_dir(parent, f"{scenario}_s{seed}", now)
 
 
 def _summary(name: str, seed: int, m: dict[str, Any]) -> str:
