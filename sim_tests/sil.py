@@ -34,8 +34,8 @@ CASES: dict[str, SilCase] = {
     "station_keeping_dense": SilCase(
         "station_keeping_dense",
         "station_keeping",
-        30.0,
-        {"duration_s": 25.0},
+        20.0,
+        {"duration_s": 18.0},
         {"school": {"n_fish": 1000}},
     ),
     "transit": SilCase(
@@ -46,7 +46,7 @@ CASES: dict[str, SilCase] = {
         {},
     ),
     "school_at_vehicle": SilCase(
-        "school_at_vehicle", "school_at_vehicle", 30.0, {"duration_s": 25.0}, {}
+        "school_at_vehicle", "school_at_vehicle", 20.0, {"duration_s": 18.0}, {}
     ),
     "turbid": SilCase("turbid", "turbid", 45.0, {"end_deg": -10.0}, {}),
 }

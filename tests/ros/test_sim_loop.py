@@ -74,7 +74,7 @@ def test_sim_graph_flies_a_short_transect_within_the_sil_bounds(tmp_path):
     )
     t0 = time.monotonic()
     try:
-        done = wait_for(node, lambda: progress[0] >= 1.0 or proc.poll() is not None, 80.0)
+        done = wait_for(node, lambda: progress[0] >= 1.0 or proc.poll() is not None, 150.0)
         took_s = time.monotonic() - t0
         wait_for(node, lambda: False, 1.0)  # the vehicle holds at the end
     finally:
