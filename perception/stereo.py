@@ -47,6 +47,13 @@ class StereoMatchConfig:
     sigma_log_size: float = spec(0.2, 0.01, 2.0, "size-ratio scale of the cost (log ratio)")
     sigma_appearance: float = spec(0.25, 0.01, 2.0, "appearance scale of the cost (1 - NCC)")
     max_cost: float = spec(30.0, 0.1, 1000.0, "pairs costing more stay unmatched")
+    fin_span_prior_m: float = spec(
+        0.088, 0.0, 1.0, "expected caudal-fin span (fin_height_bl x fork length), m; 0: no prior"
+    )
+    sigma_log_span: float = spec(0.3, 0.01, 2.0, "span-prior scale of the cost (log ratio)")
+    max_span_ratio: float = spec(
+        2.0, 1.0, 100.0, "pairs implying a fin span beyond prior x/÷ this are infeasible"
+    )
     min_search_ncc: float = spec(0.6, -1.0, 1.0, "row search: lowest NCC accepted as a match")
     refine_radius_px: float = spec(3.0, 1.0, 50.0, "sub-pixel refinement search radius, px")
     min_refine_ncc: float = spec(0.5, -1.0, 1.0, "refined disparity kept only above this NCC")
@@ -197,6 +204,14 @@ def pair_costs(
         + (np.log(hl / hr) / cfg.sigma_log_size) ** 2
         + 0.5 * (np.log(wl / wr) / cfg.sigma_log_size) ** 2
     )
+    if cfg.fin_span_prior_m > 0:
+        # Size-depth consistency: the pair's disparity puts the fin at Z = f b / d, where its
+        # image height h spans h Z / f_y metres. A wrong partner on the same rows (dense
+        # schools put many fins on one epipolar line) implies a fin far too large or small.
+        z = calib.focal_px * calib.baseline_m / np.maximum(d, 0.5)
+        log_span = np.log(h * z / calib.focal_y_px / cfg.fin_span_prior_m)
+        feasible &= np.abs(log_span) <= np.log(cfg.max_span_ratio)
+        c = c + (log_span / cfg.sigma_log_span) ** 2
     return np.where(feasible, c, _INFEASIBLE)
 
 

@@ -110,6 +110,9 @@ perception:
       sigma_log_size: 0.2
       sigma_appearance: 0.25
       max_cost: 30.0
+      fin_span_prior_m: 0.088  # fin_height_bl x the stock's fork length (0.2 x 0.44 m); 0: off
+      sigma_log_span: 0.3     # pairs whose disparity implies a fin span off this prior cost more
+      max_span_ratio: 2.0     # ... and beyond x/÷ 2 are infeasible (wrong partners on one row)
       min_search_ncc: 0.6
       refine_radius_px: 3.0
       min_refine_ncc: 0.5
