@@ -88,8 +88,13 @@ class BlobDetector:
         )  # fmt: skip
 
 
-def stereo_pair(disparity_px: float, u_px: float = 320.0, v_px: float = 200.0, size_px: int = 30):
-    """Left and right images of one textured rectangle at ``disparity_px``."""
+def stereo_pair(disparity_px: float, u_px: float = 320.0, v_px: float = 200.0, size_px: int = 40):
+    """Left and right images of one textured rectangle at ``disparity_px``.
+
+    40 px keeps the span the rectangle implies at ``f b / d`` (0.048-0.14 m for the graph
+    test's 12-35 px) inside the stereo association's fin-span prior (0.088 m, x/÷ 2): a
+    rectangle outside it is refused as a wrong pair.
+    """
     rng = np.random.default_rng(int(disparity_px * 100))
     texture = rng.integers(150, 255, (size_px, size_px, 3), dtype=np.uint8)
     imgs = []
