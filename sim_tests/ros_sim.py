@@ -1,27 +1,40 @@
 """The simulator inside ``fishaware ros launch --sim``: world, simulated ArduSub, fish, metrics.
 
 The launcher (``bridge/ros/launch.py``) loads this module by name only under ``--sim`` with a
-scenario (``bridge`` never imports ``sim_tests``). ``SimWorld`` steps, on its own thread and in
-real time (the ROS graph runs on the system clock), the same things in the same order as the
-closed-loop simulation (``sim_tests/closed_loop.py``):
+scenario (``bridge`` never imports ``sim_tests``). ``SimWorld`` owns the graph's time: it steps,
+on its own thread, in fixed sim-time steps of ``physics_dt_s``, the same things in the same order
+as the closed-loop simulation (``sim_tests/closed_loop.py``), and after each step hands the new
+sim time to ``publish_clock`` (``SimFishNode`` puts it on ``/clock``; every node of the graph
+runs with ``use_sim_time``):
 
 - the ``SimAutopilot`` flying ``world.vehicle`` over MAVLink on a free loopback UDP port (the
-  graph's MAVLink bridge node connects to ``client_url``), every ``physics_dt_s``;
+  graph's MAVLink bridge node connects to ``client_url``; its link reads ``SimWorld.now``);
 - ``world.step_environment`` (fish and current) and ``MetricsRecorder.record`` every scenario
   ``dt_s``;
 - at the rig's frame rate, the observation model's fast perception path:
   ``world.observe()`` -> ByteTrack on the left boxes -> ``observations_from_detections``, the
-  result stamped on the graph's ROS clock and handed to ``publish`` (``SimFishNode`` puts it on
+  result stamped with the frame's sim time and handed to ``publish`` (``SimFishNode`` puts it on
   the perception node's topic, ``/fishaware/observations``, as the perception node would).
 
-``SimFishNode`` also counts the ``TwistStamped`` commands on ``/fishaware/cmd_vel``, so the
-metrics written at stop (``SimWorld.write_metrics``) say whether the graph held its command rate.
+Lockstep (as ``closed_loop.SimClock``): once the planner has sent its first command, the world
+does not step past the planner's next tick until the current tick's ``TwistStamped`` has
+arrived on ``/fishaware/cmd_vel`` (``lead_ticks``: with 0 it stops at the next tick, with 1,
+the default, one step short of the tick after). A slow tick (a long solve on a busy CPU) so
+stretches wall time, not sim time, and the planner's timer, on ``/clock``, never skips a tick.
+If no command comes for ``lockstep_timeout_s`` of wall time the world counts a lockstep
+overrun and runs on freely until the next command (a dead planner cannot freeze the
+simulation; the bridge's and the autopilot's watchdogs then act in sim time). The world never
+runs faster than ``max_rate`` sim seconds per wall second.
+
+``SimFishNode`` also counts the commands, so the metrics written at stop
+(``SimWorld.write_metrics``) say whether the graph held its command rate.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -31,6 +44,7 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
 from bridge.ros import common, convert
@@ -61,14 +75,23 @@ def planner_config(cfg: ScenarioConfig, base: PlannerConfig) -> PlannerConfig:
 
 
 class SimWorld:
-    """A scenario's world and its simulated ArduSub, stepped in real time on a thread.
+    """A scenario's world and its simulated ArduSub, stepped on sim time on a thread.
 
     Args:
         cfg: the scenario.
         seed: random seed (None: the scenario's).
         fish: run the observation model and hand each frame's observations to ``publish``.
-        physics_dt_s: autopilot / vehicle step, s.
-        clock: the graph's clock (the stamps of the published observations), s.
+        physics_dt_s: autopilot / vehicle step, s (sim); ``tick_period_s`` must be a multiple.
+        tick_period_s: the planner's tick period, s (sim): the lockstep gate's spacing.
+        max_rate: at most this many sim seconds per wall second.
+        lockstep_timeout_s: wall time the world waits at the gate for a command before it
+            counts an overrun and runs on freely until the next command, s.
+        lead_ticks: 1 (the default) lets the world step on towards the next tick while the
+            planner computes this one (it stops one step short of the tick after, until the
+            next tick's command has arrived), so a command lands within one tick of sim time (a
+            real vehicle's latency) and world and graph overlap; 0 holds the world at each tick
+            until its command has arrived (the SIL suite's ``SimClock``; slower in one shared
+            process).
     """
 
     def __init__(
@@ -77,16 +100,47 @@ class SimWorld:
         seed: int | None = None,
         fish: bool = True,
         physics_dt_s: float = 0.02,
-        clock: Callable[[], float] = time.time,
+        tick_period_s: float = 0.1,
+        max_rate: float = 1.0,
+        lockstep_timeout_s: float = 2.0,
+        lead_ticks: int = 1,
     ) -> None:
         if not physics_dt_s > 0:
             raise ValueError(f"SimWorld.physics_dt_s: expected > 0, found {physics_dt_s}")
+        ratio = tick_period_s / physics_dt_s
+        if not (ratio >= 1 and abs(ratio - round(ratio)) < 1e-6):
+            raise ValueError(
+                f"SimWorld.tick_period_s: expected a multiple of physics_dt_s ({physics_dt_s} s), "
+                f"found {tick_period_s}"
+            )
+        if not max_rate > 0:
+            raise ValueError(f"SimWorld.max_rate: expected > 0, found {max_rate}")
+        if not lockstep_timeout_s > 0:
+            raise ValueError(
+                f"SimWorld.lockstep_timeout_s: expected > 0, found {lockstep_timeout_s}"
+            )
+        if lead_ticks not in (0, 1):
+            raise ValueError(f"SimWorld.lead_ticks: expected 0 or 1, found {lead_ticks}")
         self.cfg = cfg
         self.seed = cfg.seed if seed is None else int(seed)
         self.world = World(cfg, self.seed)
         self.fish = fish
         self.physics_dt_s = physics_dt_s
-        self.clock = clock
+        self.tick_period_s = tick_period_s
+        self.max_rate = max_rate
+        self.lockstep_timeout_s = lockstep_timeout_s
+        # Sim time is a step count: /clock in whole nanoseconds, so the nodes' timers (rcl
+        # compares integer nanoseconds) fire exactly on the steps that are planner ticks.
+        self._dt_ns = round(physics_dt_s * 1e9)
+        self._tick_steps = round(ratio)
+        # The gate past a command: its tick (the planner's timer fires on multiples of the
+        # period: it was created at sim time 0), then the next tick, plus with lead_ticks 1 all
+        # but the last step before the tick after that: the world cannot pass a tick whose
+        # command has not arrived, so the planner's clock never skips a tick.
+        self._lead_steps = self._tick_steps + lead_ticks * (self._tick_steps - 1)
+        self._steps = 0
+        self._gate = math.inf  # the last step the world may reach; inf: run freely
+        self._cv = threading.Condition()
         self.calib = StereoCalibration.from_rig(cfg.rig)
         self.pcfg = PerceptionConfig()
         self.bytetrack = ByteTracker(self.pcfg.tracker)
@@ -94,15 +148,17 @@ class SimWorld:
         self.conn = open_endpoint("udpin:127.0.0.1:0")
         self.client_url = f"udpout:127.0.0.1:{bound_port(self.conn)}"
         self.autopilot = SimAutopilot(
-            self.world.vehicle, True, SimAutopilotConfig(), self.conn, time.monotonic()
+            self.world.vehicle, True, SimAutopilotConfig(), self.conn, 0.0
         )
         self.publish: Callable[[FishObservations], None] = lambda obs: None
+        self.publish_clock: Callable[[int], None] = lambda ns: None
         self.progress: Callable[[], float] = lambda: 0.0
         self.complete: Callable[[], bool] = lambda: False
         self.command_wall_s: list[float] = []
         self.command_stamp_s: list[float] = []
         self.frames = 0
-        self.overruns = 0
+        self.lockstep_overruns = 0
+        self.gate_wait_wall_s = 0.0
         self.error: BaseException | None = None
         self.lock = threading.Lock()
         self._stop = threading.Event()
@@ -110,6 +166,10 @@ class SimWorld:
         self._thread = threading.Thread(target=self._run, name="sim-world", daemon=True)
         self._stopped = False
         self.metrics_out: Path | None = None
+
+    def now(self) -> float:
+        """Sim time, s (the graph's ``/clock`` and the MAVLink link's clock)."""
+        return self._steps * self._dt_ns * 1e-9
 
     def start(self) -> SimWorld:
         """Start stepping."""
@@ -127,13 +187,23 @@ class SimWorld:
         dt = self.physics_dt_s
         env_dt = max(self.cfg.dt_s, dt)
         frame_dt = 1.0 / self.cfg.rig.fps
-        t = 0.0
+        step_wall = dt / self.max_rate
         next_env, last_env, next_frame = env_dt, 0.0, 0.0
-        t0 = time.monotonic()
+        pace = time.monotonic()  # wall time the next step is due
+        self.publish_clock(0)
         while not self._stop.is_set():
+            if not self._wait_gate(self._steps + 1):
+                return
+            pace += step_wall
+            spare = pace - time.monotonic()
+            if spare > 0:
+                time.sleep(spare)
+            # A step let through late (the gate held it) may catch up at most one tick.
+            pace = max(pace, time.monotonic() - self._tick_steps * step_wall)
             with self.lock:
-                t += dt
-                self.autopilot.step(t0 + t, dt)
+                self._steps += 1
+                t = self.now()
+                self.autopilot.step(t, dt)
                 w = self.world
                 if t + 1e-9 >= next_env:  # fish, current and metrics at the scenario's dt
                     w.step_environment(t - last_env)
@@ -146,27 +216,55 @@ class SimWorld:
                 obs = None
                 if self.fish and t + 1e-9 >= next_frame:
                     next_frame += frame_dt
-                    obs = self._perceive()
+                    obs = self._perceive(t)
+            self.publish_clock(self._steps * self._dt_ns)
             if obs is not None:
                 self.frames += 1
                 self.publish(obs)
-            spare = t0 + t - time.monotonic()
-            if spare > 0:
-                time.sleep(spare)
-            else:
-                self.overruns += 1
 
-    def _perceive(self) -> FishObservations:
-        """One camera frame through the fast perception path, stamped on the graph's clock."""
+    def _wait_gate(self, step: int) -> bool:
+        """Wait until the world may reach ``step``; False when stopped.
+
+        While it waits, ``/clock`` is published again every 0.1 s of wall time (a clock
+        subscription is best-effort, depth 1). After ``lockstep_timeout_s`` the gate opens
+        (one overrun) until the next command sets it again.
+        """
+        t0 = time.monotonic()
+        republish = t0 + 0.1
+        with self._cv:
+            while step > self._gate and not self._stop.is_set():
+                now = time.monotonic()
+                if now - t0 > self.lockstep_timeout_s:
+                    self.lockstep_overruns += 1
+                    self._gate = math.inf
+                    break
+                if now >= republish:
+                    republish = now + 0.1
+                    self.publish_clock(self._steps * self._dt_ns)
+                self._cv.wait(0.02)
+            self.gate_wait_wall_s += time.monotonic() - t0
+        return not self._stop.is_set()
+
+    def _perceive(self, t: float) -> FishObservations:
+        """One camera frame at sim time ``t`` through the fast perception path."""
         dets = self.world.observe()
         left = self.bytetrack.step(dets.left)
         obs = observations_from_detections(self.calib, left, dets.right, self.pcfg.depth)
-        return dataclasses.replace(obs, stamp_s=self.clock())
+        return dataclasses.replace(obs, stamp_s=t)
 
     def on_command(self, stamp_s: float) -> None:
-        """One ``TwistStamped`` command arrived, stamped ``stamp_s`` by the planner's tick."""
+        """One ``TwistStamped`` command arrived, stamped ``stamp_s`` (sim) by the planner's tick.
+
+        It moves the lockstep gate to the planner's next tick (``lead_ticks`` 0) or to one step
+        before the tick after that (1).
+        """
         self.command_wall_s.append(time.monotonic())
         self.command_stamp_s.append(stamp_s)
+        step = round(stamp_s * 1e9 / self._dt_ns)
+        tick_step = step - step % self._tick_steps  # the tick this command answers
+        with self._cv:
+            self._gate = max(tick_step + self._lead_steps, self._steps)
+            self._cv.notify_all()
 
     def stop(self) -> None:
         """Stop stepping, write ``metrics_out`` (if set) and close the socket (idempotent)."""
@@ -174,6 +272,8 @@ class SimWorld:
             return
         self._stopped = True
         self._stop.set()
+        with self._cv:
+            self._cv.notify_all()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
         try:
@@ -183,7 +283,9 @@ class SimWorld:
                     f"fishaware ros: metrics in {self.metrics_out}: progress "
                     f"{m['task_progress']:.3f}, min clearance "
                     f"{m['min_clearance_body_lengths']} BL, commands {m['ros']['commands']} at "
-                    f"{m['ros']['command_rate_hz']:.2f} Hz",
+                    f"{m['ros']['command_rate_hz']:.2f} Hz (sim), {m['ros']['sim_s']:.1f} s sim "
+                    f"in {m['ros']['wall_s']:.1f} s wall, lockstep overruns "
+                    f"{m['ros']['lockstep_overruns']}",
                     flush=True,
                 )
         finally:
@@ -198,17 +300,23 @@ class SimWorld:
             )
             events = [list(e) for e in self.autopilot.events]
             end = (bool(self.autopilot.armed), self.autopilot.mode.name)
+            sim_s = self.now()
         m["controller"] = "ros_graph"
-        # The planner's ticks (the commands' stamps), as the SIL suite measures its rate; the
-        # arrival times add the DDS delivery and the executor's scheduling.
+        # The planner's ticks (the commands' stamps, sim time), as the SIL suite measures its
+        # rate; the wall-clock arrival times add DDS delivery, executor scheduling and the
+        # lockstep's stretching of wall time (reported, not a bound).
         m["ros"] = command_figures(np.asarray(self.command_stamp_s))
         arrival = command_figures(np.asarray(self.command_wall_s))
-        m["ros"]["arrival_command_rate_hz"] = arrival["command_rate_hz"]
-        m["ros"]["arrival_max_command_gap_s"] = arrival["max_command_gap_s"]
+        m["ros"]["wall_arrival_command_rate_hz"] = arrival["command_rate_hz"]
+        m["ros"]["wall_arrival_max_command_gap_s"] = arrival["max_command_gap_s"]
         m["ros"].update(
             {
                 "observation_frames": self.frames,
-                "world_overruns": self.overruns,
+                "sim_s": sim_s,
+                "wall_s": wall,
+                "real_time_factor": sim_s / wall if wall > 0 else 0.0,
+                "lockstep_overruns": self.lockstep_overruns,
+                "gate_wait_wall_s": self.gate_wait_wall_s,
                 "autopilot_events": events,
                 "end_armed": end[0],
                 "end_mode": end[1],
@@ -239,7 +347,7 @@ def command_figures(arrival_s: np.ndarray) -> dict[str, Any]:
 
 
 class SimFishNode(Node):
-    """The simulator's ROS side: publishes its fish observations, counts the graph's commands.
+    """The simulator's ROS side: publishes ``/clock`` and its fish observations, counts commands.
 
     The observations go out on the perception node's topic with its message (a structured
     ``PointCloud2`` in ``camera_left_optical_frame``, ``convert.observation_cloud``).
@@ -255,11 +363,17 @@ class SimFishNode(Node):
             self._on_command,
             common.COMMAND_QOS,
         )
+        self._clock_pub = self.create_publisher(Clock, "/clock", common.COMMAND_QOS)
         sim.publish = self._publish
-        sim.clock = lambda: float(self.get_clock().now().nanoseconds) * 1e-9
+        sim.publish_clock = self._publish_clock
 
     def _on_command(self, msg: Any) -> None:
         self.sim.on_command(convert.stamp_to_s(msg.header.stamp))
+
+    def _publish_clock(self, ns: int) -> None:
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(int(ns), 1_000_000_000)
+        self._clock_pub.publish(msg)
 
     def _publish(self, obs: FishObservations) -> None:
         self._pub.publish(fill_message(PointCloud2(), convert.observation_cloud(obs)))

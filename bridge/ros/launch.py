@@ -9,6 +9,11 @@ starts the simulated ArduSub on a free loopback port and flies it: in a scenario
 (``--scenario``, default net_inspection; ``sim_tests/ros_sim.py``), whose fish reach the graph
 from the observation model on the perception node's topic and whose metrics go to
 ``--metrics-out`` at stop, or (``--scenario none``) as a bare vehicle at 5 m depth.
+With a scenario the graph runs on sim time: every node has ``use_sim_time`` (one global
+parameter override at ``rclpy.init``), the world publishes ``/clock`` and holds it at each of
+the planner's ticks until the tick's command has arrived (lockstep, at most ``--rate`` sim
+seconds per wall second), and the MAVLink link's stamps and timeouts read the same sim time.
+``--duration`` is wall time.
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ from typing import Any
 from fishaware.config import ConfigError, from_mapping, load_yaml
 
 _DEFAULT_CONFIG = "fishaware/config/default.yaml"
+#: The planner node's tick rate, Hz (the simulator's lockstep gate follows it).
+PLANNER_RATE_HZ = 10.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -52,6 +59,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "bare vehicle at 5 m depth and no fish source",
     )
     p.add_argument("--seed", type=int, default=None, help="--sim: the world's random seed")
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=1.0,
+        help="--sim with a scenario: at most this many sim seconds per wall second (the graph "
+        "runs on sim time in lockstep with the planner's ticks, so a slow host runs slower)",
+    )
     p.add_argument(
         "--metrics-out",
         default=None,
@@ -109,18 +123,21 @@ def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
     mission = _section(data, "mission", MissionConfig, src)
     detector = _detector(args.detector)
     sim, glue = None, None
-    if args.sim and str(args.scenario).lower() != "none":
+    if uses_sim_time(args):
         # Loaded by name: bridge never imports sim_tests (import-linter), the CLI loads it.
         glue = importlib.import_module("sim_tests.ros_sim")
         scenario = glue.load(args.scenario)
         rig, body, mission = scenario.rig, scenario.vehicle.body, scenario.mission
         planner_cfg = glue.planner_config(scenario, planner_cfg)
-        sim = glue.SimWorld(scenario, args.seed, fish=detector is None)
+        sim = glue.SimWorld(
+            scenario, args.seed, fish=detector is None, tick_period_s=1.0 / PLANNER_RATE_HZ,
+            max_rate=args.rate,
+        )  # fmt: skip
         if args.metrics_out is not None:
             sim.metrics_out = args.metrics_out
     elif args.metrics_out is not None:
         raise ValueError("--metrics-out: needs --sim with a scenario")
-    planner = nodes.PlannerNode(planner_cfg, body, mission)
+    planner = nodes.PlannerNode(planner_cfg, body, mission, PLANNER_RATE_HZ)
     graph: list[Any] = [
         nodes.FishTrackerNode(
             _section(data, "estimation", EstimationConfig, src),
@@ -136,14 +153,15 @@ def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
         graph.append(nodes.PerceptionNode(detector, calib, depth))
     if args.source is not None:
         frames = iter(StereoSource(args.source, args.right, args.fps))
-        graph.append(nodes.StereoSourceNode(frames, calib, args.fps))
+        # On sim time the world publishes /clock; the source stamps frames with it.
+        graph.append(nodes.StereoSourceNode(frames, calib, args.fps, publish_clock=sim is None))
     closers: list[Any] = []
     link = None
     if sim is not None and glue is not None:
         graph.append(glue.SimFishNode(sim))
         sim.progress, sim.complete = glue.progress_of(planner)
         closers.append(sim.start())  # stopped after the link: it writes the metrics
-        link = _connect(sim.client_url)
+        link = _connect(sim.client_url, sim.now, position_wait_s=5.0)
     elif args.sim:
         ap = importlib.import_module("sim_tests.autopilot")
         server = ap.start_sim_autopilot()
@@ -157,12 +175,27 @@ def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
     return graph, closers
 
 
-def _connect(url: str) -> Any:
+def uses_sim_time(args: argparse.Namespace) -> bool:
+    """Whether the graph runs on the simulator's ``/clock`` (``--sim`` with a scenario)."""
+    return bool(args.sim) and str(args.scenario).lower() != "none"
+
+
+def _connect(url: str, clock: Any = time.time, position_wait_s: float = 1.0) -> Any:
+    """Connect, wait up to ``position_wait_s`` (wall) for a position estimate, engage.
+
+    ``engage`` picks GUIDED only when LOCAL_POSITION_NED has arrived, and the streams are only
+    requested once the first heartbeat is in: engaging at once would race them and fly
+    ALT_HOLD + MANUAL_CONTROL on a vehicle that has a position estimate.
+    """
     from bridge.mavlink.ardusub import ArduSubLink
 
-    # Stamps on the ROS clock's timeline (system time), so odometry and images compare.
-    link = ArduSubLink(url, clock=time.time)
+    # Stamps on the ROS clock's timeline (system time, or sim time under --sim with a
+    # scenario), so odometry and images compare; the link's timeouts count on it too.
+    link = ArduSubLink(url, clock=clock)
     link.connect()
+    deadline = time.monotonic() + position_wait_s
+    while not link.telemetry.position_valid(link.now()) and time.monotonic() < deadline:
+        time.sleep(0.05)
     link.engage()
     return link
 
@@ -234,7 +267,9 @@ def run(args: argparse.Namespace) -> int:
     # Block the stop signals before rclpy, DDS, the executor or the simulator start threads:
     # every thread inherits the mask, and only ``wait_for_stop`` takes them.
     old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
-    rclpy.init(args=None, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    # Under --sim with a scenario every node of the graph runs on the world's /clock.
+    ros_args = ["--ros-args", "-p", "use_sim_time:=true"] if uses_sim_time(args) else None
+    rclpy.init(args=ros_args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     graph: list[Any] = []
     closers: list[Any] = []
     code = 0

@@ -108,7 +108,7 @@ class StereoSourceNode(Node):
         self._right = self.create_publisher(Image, common.RIGHT_IMAGE, common.IMAGE_QOS)
         self._left_info = self.create_publisher(CameraInfo, common.LEFT_INFO, common.INFO_QOS)
         self._right_info = self.create_publisher(CameraInfo, common.RIGHT_INFO, common.INFO_QOS)
-        self._clock = self.create_publisher(Clock, "/clock", common.STATE_QOS)
+        self._clock_pub = self.create_publisher(Clock, "/clock", common.STATE_QOS)
         self.health = _Health(self, name)
         self.create_timer(1.0 / rate_hz, self._tick)
 
@@ -125,7 +125,7 @@ class StereoSourceNode(Node):
         if self.publish_clock:
             clock = Clock()
             fill_message(clock, {"clock": convert.stamp(stamp_s)})
-            self._clock.publish(clock)
+            self._clock_pub.publish(clock)
         publish_stereo(self, frame, stamp_s, self.calib)
         self.health.stats.record(time.perf_counter() - t0)
 
@@ -456,7 +456,8 @@ class MavlinkBridgeNode(Node):
         link: a connected ``bridge.mavlink.link.VehicleLink`` (live, simulated or replay).
         rate_hz: odometry rate, Hz.
         max_age_s: telemetry older than this is not published, s.
-        command_timeout_s: no command for this long sends one stop, s.
+        command_timeout_s: no command for this long (on the node's clock: sim time when the
+            graph runs on ``/clock``) sends one stop, s.
     """
 
     def __init__(
@@ -471,7 +472,7 @@ class MavlinkBridgeNode(Node):
         self.link = link
         self.max_age_s = max_age_s
         self.command_timeout_s = command_timeout_s
-        self._last_cmd_wall = -np.inf
+        self._last_cmd_s = -np.inf  # on the node's clock (sim time under --sim)
         self._stopped = True
         self._odom = self.create_publisher(Odometry, common.ODOMETRY, common.STATE_QOS)
         self.create_subscription(TwistStamped, common.CMD_VEL, self._on_cmd, common.COMMAND_QOS)
@@ -481,13 +482,13 @@ class MavlinkBridgeNode(Node):
 
     def _on_cmd(self, msg: TwistStamped) -> None:
         self.link.send_velocity(convert.velocity_command_from_twist(msg, "ros"))
-        self._last_cmd_wall = time.monotonic()
+        self._last_cmd_s = _now_s(self)
         self._stopped = False
         self.commands += 1
 
     def _tick(self) -> None:
         t0 = time.perf_counter()
-        if not self._stopped and time.monotonic() - self._last_cmd_wall > self.command_timeout_s:
+        if not self._stopped and _now_s(self) - self._last_cmd_s > self.command_timeout_s:
             self.link.stop()
             self._stopped = True
         state = self.link.latest_state(self.max_age_s)
