@@ -45,6 +45,14 @@ class PlannerConfig:
     hard_min_body_lengths: float = spec(
         1.0, 0.0, 50.0, "hard minimum in body lengths (plus vehicle radius), never planned through"
     )
+    hard_horizon_s: float = spec(
+        2.0,
+        0.0,
+        60.0,
+        "the hard minimum binds the plan this far ahead, s; later stages keep the soft standoff "
+        "only (a constant-velocity forecast of a fish swimming at the vehicle runs through it "
+        "seconds ahead, where the real fish turns away; the plan is redone every tick)",
+    )
     fish_extent_body_lengths: float = spec(
         0.95,
         0.0,
@@ -85,6 +93,27 @@ class PlannerConfig:
         0.5, 0.01, 10.0, "fleeing speed giving the full flee reduction"
     )
     min_speed_scale: float = spec(0.2, 0.0, 1.0, "the slowdown never goes below this fraction")
+    approach_range_body_lengths: float = spec(
+        4.0,
+        0.0,
+        50.0,
+        "fish nearer than this (BL + fish extent + radius, at the plan point) limit the "
+        "vehicle's speed toward them to approach_speed_m_s; 0: no approach limit",
+    )
+    blind_speed_m_s: float = spec(
+        0.25,
+        0.01,
+        5.0,
+        "with fish tracked, the fastest sideways or backward speed (where the forward camera "
+        "cannot see fish to slow for), m/s; at or above the speed limits: off",
+    )
+    approach_speed_m_s: float = spec(
+        0.2,
+        0.01,
+        5.0,
+        "fastest the vehicle may close on a fish within approach range, m/s: fish flee an "
+        "object approaching faster than ~0.35 m/s inside their flight-initiation distance",
+    )
 
     # Fallback.
     back_away_speed_m_s: float = spec(0.3, 0.0, 2.0, "speed of the back-away fallback, m/s")

@@ -136,6 +136,85 @@ def speed_scale(
     return float(np.clip(1.0 - worst, cfg.min_speed_scale, 1.0))
 
 
+def hard_bounds(
+    normals: FloatArray,
+    fish_m: FloatArray,
+    d_hard_m: FloatArray,
+    p0_m: FloatArray,
+    velocity0_m_s: FloatArray,
+    stage_s: FloatArray,
+    speed_cap_m_s: FloatArray,
+    vertical_cap_m_s: FloatArray,
+    cfg: PlannerConfig,
+) -> tuple[FloatArray, int]:
+    """(k, H) hard minima per fish and stage as the QP enforces them, and how many were relaxed.
+
+    ``d_hard`` up to ``hard_horizon_s`` ahead, none (0) after. Where a fish's forecast comes
+    closer than the vehicle can get away from it by stage k (moving along ``n`` from its
+    velocity now at 90 % of the smallest acceleration limit, up to the stage's speed caps),
+    the bound is that best escape less 1 cm: a fish already inside its hard minimum, or one
+    swimming in faster than the vehicle can leave, gets the plan that opens the distance
+    fastest instead of an infeasible QP (and a hold).
+    """
+    k = fish_m.shape[0]
+    t = np.asarray(stage_s, dtype=np.float64)
+    D = np.where(t[None, :] <= cfg.hard_horizon_s + 1e-9, np.asarray(d_hard_m)[:, None], 0.0)
+    if k == 0:
+        return D, 0
+    a = 0.9 * min(cfg.max_accel_horizontal_m_s2, cfg.max_accel_vertical_m_s2)
+    vcap = np.minimum(np.asarray(speed_cap_m_s) * 0.92, np.asarray(vertical_cap_m_s))  # (H,)
+    vn0 = normals @ np.asarray(velocity0_m_s, dtype=np.float64)  # (k, H)
+    t1 = np.clip((vcap[None, :] - vn0) / a, 0.0, t[None, :])
+    esc = vn0 * t1 + 0.5 * a * t1**2 + np.maximum(vcap[None, :], vn0) * (t[None, :] - t1)
+    now_gap = np.einsum("ikj,ikj->ik", normals, np.asarray(p0_m)[None, None, :] - fish_m)
+    reach = now_gap + esc - 0.01
+    relaxed = (reach < D) & (D > 0)
+    return np.where(relaxed, np.maximum(reach, 0.0), D), int(np.count_nonzero(relaxed))
+
+
+def approach_bounds(
+    normals: FloatArray,
+    plan_m: FloatArray,
+    fish_m: FloatArray,
+    body_length_m: FloatArray,
+    velocity0_m_s: FloatArray,
+    stage_s: FloatArray,
+    cfg: PlannerConfig,
+    r_vehicle_m: float,
+) -> FloatArray | None:
+    """(k, H) lower bounds on ``n_ik . v_k``: how fast the plan may close on each fish.
+
+    A fish whose fin is within ``(approach_range_BL + extent) * BL + r_vehicle`` of plan point k
+    gets ``n_ik . v_k >= -approach_speed`` (``n`` from the fish to the plan point), so the
+    vehicle never closes on a nearby fish faster than fish tolerate: fish startle at an object
+    that approaches fast inside their flight-initiation distance, whatever its distance. Where
+    the vehicle is closing faster now, the bound follows braking from the current velocity at
+    90 % of the smallest acceleration limit, which satisfies every fish's bound at once (the
+    QP stays feasible). Returns None when the approach limit is off.
+
+    Args:
+        normals: (k, H, 3) unit normals from the fish to the plan points.
+        plan_m: (H, 3) plan points (the linearisation), world NED, m.
+        fish_m: (k, H, 3) predicted fin positions, m.
+        body_length_m: (k,) body lengths, m.
+        velocity0_m_s: (3,) the vehicle's velocity now, m/s.
+        stage_s: (H,) stage times from now, s.
+        cfg: planner settings.
+        r_vehicle_m: hull radius, m.
+    """
+    if cfg.approach_range_body_lengths <= 0:
+        return None
+    bl = np.asarray(body_length_m)
+    d_appr = (cfg.approach_range_body_lengths + cfg.fish_extent_body_lengths) * bl + r_vehicle_m
+    dist = np.linalg.norm(plan_m[None] - fish_m, axis=2)
+    v0 = np.asarray(velocity0_m_s, dtype=np.float64)
+    a = 0.9 * min(cfg.max_accel_horizontal_m_s2, cfg.max_accel_vertical_m_s2)
+    keep = 1.0 - np.clip(a * np.asarray(stage_s) / max(float(np.linalg.norm(v0)), 1e-9), 0, 1)
+    braking = (normals @ v0) * keep[None, :]
+    lo = np.minimum(-cfg.approach_speed_m_s, braking)
+    return np.asarray(np.where(dist < d_appr[:, None], lo, -np.inf), dtype=np.float64)
+
+
 def check_forecast(fish: FishForecast, times_s: FloatArray) -> str | None:
     """Why ``fish`` cannot be used with the horizon ``times_s``, or None when it can."""
     if len(fish.times_s) != len(times_s) or not np.allclose(fish.times_s, times_s, atol=1e-6):

@@ -55,17 +55,35 @@ def travel_directions(reference: MissionReference, position_m: FloatArray) -> Fl
     return out
 
 
-def fish_normals(p_lin_m: FloatArray, fish_m: FloatArray) -> FloatArray:
+def fish_normals(
+    p_lin_m: FloatArray,
+    fish_m: FloatArray,
+    p0_m: FloatArray | None = None,
+    d_hard_m: FloatArray | None = None,
+) -> FloatArray:
     """(k, H, 3) unit normals for k fish at (k, H, 3) around the plan points (H, 3).
 
     A plan point exactly at a fish's centre has no gradient; it gets "up" (towards the surface).
+    With the vehicle's position now ``p0_m`` (3,) and the hard minima ``d_hard_m`` (k,): where
+    the linearisation point is inside a fish's hard minimum, or on the far side of the fish
+    from the vehicle (a warm start or a straight rollout through a fish that swam into it), the
+    normal from the fish to the point would ask the plan to pass through the fish to reach the
+    far side: an infeasible QP. There the normal points from the fish to ``p0`` (stay on the
+    side the vehicle is on).
     """
     k, H = fish_m.shape[:2]
     if k == 0:
         return np.zeros((0, H, 3))
     P = np.broadcast_to(p_lin_m[None], (k, H, 3)).reshape(-1, 3)
-    d, n = distance_and_normal(np.ascontiguousarray(P), fish_m.reshape(-1, 3))
+    F = fish_m.reshape(-1, 3)
+    d, n = distance_and_normal(np.ascontiguousarray(P), F)
     n[d < 1e-6] = np.array([0.0, 0.0, -1.0])
+    if p0_m is not None and d_hard_m is not None:
+        to_p0 = np.asarray(p0_m, dtype=np.float64)[None] - F
+        d0 = np.linalg.norm(to_p0, axis=1)
+        hard = np.repeat(np.asarray(d_hard_m, dtype=np.float64), H)
+        swap = ((d < hard) | (np.einsum("ij,ij->i", n, to_p0) < 0.0)) & (d0 > 1e-6)
+        n[swap] = to_p0[swap] / d0[swap, None]
     return n.reshape(k, H, 3)
 
 

@@ -23,7 +23,14 @@ from fishaware.types import FishForecast, IntArray, MissionReference, VehicleSta
 from planner.config import PlannerConfig
 from planner.detour import shape_reference
 from planner.fallback import safe_command
-from planner.fish import check_forecast, select_fish, speed_scale, standoff_m
+from planner.fish import (
+    approach_bounds,
+    check_forecast,
+    hard_bounds,
+    select_fish,
+    speed_scale,
+    standoff_m,
+)
 from planner.linearise import fish_normals, net_normals, travel_directions
 from planner.model import NU, NX, pack_theta, planning_model
 from planner.problem import MPCProblem, stage_limits
@@ -102,7 +109,8 @@ def _clearance(
         return float("inf"), float("inf")
     dist = np.linalg.norm(fish.position_m - path_m[None, :, :3], axis=2)
     clear = (dist - r_m) / fish.body_length_m[:, None]
-    return float(np.min(clear)), float(np.min(dist - d_hard[:, None]))
+    hard = d_hard if d_hard.ndim == 2 else d_hard[:, None]
+    return float(np.min(clear)), float(np.min(dist - hard))
 
 
 class Planner:
@@ -191,15 +199,31 @@ class Planner:
         q_track = self.model.q(theta)
         cap, cap_v, cap_r = stage_limits(cfg, x0, scale)
         self.last_problem = MPCProblem(x0, theta, F, ds, dh, cap, cap_v, cap_r, self.r_vehicle_m)
+        blind = None
+        if len(fish) and cfg.blind_speed_m_s < cfg.max_speed_horizontal_m_s:
+            # with fish about, sideways and backward (unseen) speed stays low; faster now, the
+            # bound follows braking at 90 % of the acceleration limit (the QP stays feasible)
+            c, s_ = np.cos(x0[3]), np.sin(x0[3])
+            v_side, v_back = abs(-s_ * x0[4] + c * x0[5]), max(0.0, -(c * x0[4] + s_ * x0[5]))
+            brake = 0.9 * cfg.max_accel_horizontal_m_s2 * (times - now_s)
+            bound = np.maximum(cfg.blind_speed_m_s, max(v_side, v_back) - brake)
+            blind = (float(x0[3]), bound)
         X_lin, U_lin = self._initial_guess(times, x0)
         self.last_initial_guess = (X_lin.copy(), U_lin.copy())
         converged = False
         iters = 0
         admm = 0
         while True:
-            normals = fish_normals(X_lin[:, :3], F)
+            normals = fish_normals(X_lin[:, :3], F, x0[:3], dh)
             net = net_normals(X_lin[:, :3], cfg)
-            qp.update(x0, q_track, cap, cap_v, cap_r, net, normals, F, ds, dh)
+            dh_k, relaxed = hard_bounds(
+                normals, F, dh, x0[:3], x0[4:7], times - now_s, cap, cap_v, cfg
+            )
+            appr = approach_bounds(
+                normals, X_lin[:, :3], F, fish.body_length_m[sel], x0[4:7], times - now_s, cfg,
+                self.r_vehicle_m,
+            )  # fmt: skip
+            qp.update(x0, q_track, cap, cap_v, cap_r, net, normals, F, ds, dh_k, appr, blind)
             qp.warm_start(qp.pack(X_lin, U_lin))
             sol = qp.solve()
             iters += 1
@@ -213,7 +237,11 @@ class Planner:
             if converged or over or iters >= cfg.max_scp_iterations:
                 break
         path = sol.X[:, :4]
-        min_bl, margin = _clearance(path, fish, d_hard, self.r_vehicle_m)
+        # checked against the bounds the QP enforced: d_hard, relaxed to the best escape where
+        # that is all the vehicle can do, none beyond hard_horizon_s
+        hard_all = np.repeat(d_hard[:, None], len(times), axis=1)
+        hard_all[sel] = dh_k
+        min_bl, margin = _clearance(path, fish, hard_all, self.r_vehicle_m)
         failure = _failure(sol, time.perf_counter() - t_start, margin, cfg)
         if failure is not None:
             return self._fallback(
@@ -254,6 +282,7 @@ class Planner:
             sol.status,
             admm,
             soft_short,
+            f"hard minimum out of reach at {relaxed} fish-stages: best escape" if relaxed else "",
         )
 
     def _initial_guess(self, times: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -9,10 +9,12 @@ block                  row                                                      
 dynamics (8H)          ``x_{k+1} - A x_k - B u_k = 0`` (``= A x_0`` at k = 0)      bounds
 horizontal speed (4H)  ``|c_j . v_xy| <= b``, 4 directions (an octagon)           bounds
 vertical, yaw rate     ``|v_down| <= v_max``, ``|yaw_rate| <= r_max``             bounds
+blind side (2H)        ``|v . right| <= b``, ``v . forward >= -b`` (heading now)   values
 acceleration (4H)      ``|u| <= a_max`` per axis                                  no
 depth (2H)             ``down + s_depth >= min``, ``down - s_depth <= max``       no
 net (H)                ``n_k . (p_xy - c) - s_net <= R - margin - r_vehicle``     values
 fish (slots * H)       ``n_ik . (p_k - f_ik) + s_ik >= d_soft_ik``                values
+approach (slots * H)   ``n_ik . v_k >= -v_approach`` (fish within approach range)  values
 slack (slots*H + 2H)   ``0 <= s_ik <= d_soft_ik - d_hard_i``; ``s_net, s_depth >= 0``  bounds
 =====================  =========================================================  ======
 
@@ -130,6 +132,15 @@ class MPCQP:
                 lo.append(-lim)
                 hi.append(lim)
                 row += 1
+        self._rows_blind = row
+        self._blind_idx = np.empty((H, 2, 2), dtype=np.int64)
+        for k in range(H):
+            for r in range(2):
+                for j in range(2):
+                    self._blind_idx[k, r, j] = add(row, xi(k, 4 + j), 0.0)
+                lo.append(-INF)
+                hi.append(INF)
+                row += 1
         amax = (
             cfg.max_accel_horizontal_m_s2,
             cfg.max_accel_horizontal_m_s2,
@@ -169,6 +180,15 @@ class MPCQP:
                 for j in range(3):
                     self._soft_idx[i, k, j] = add(row, xi(k, j), 1.0)
                 add(row, self.off_s + i * H + k, 1.0)
+                lo.append(-INF)
+                hi.append(INF)
+                row += 1
+        self._rows_appr = row
+        self._appr_idx = np.empty((n_slots, H, 3), dtype=np.int64)
+        for i in range(n_slots):
+            for k in range(H):
+                for j in range(3):
+                    self._appr_idx[i, k, j] = add(row, xi(k, 4 + j), 1.0)
                 lo.append(-INF)
                 hi.append(INF)
                 row += 1
@@ -221,6 +241,8 @@ class MPCQP:
         fish_pos_m: FloatArray,
         d_soft_m: FloatArray,
         d_hard_m: FloatArray,
+        approach_lo_m_s: FloatArray | None = None,
+        blind: tuple[float, FloatArray] | None = None,
     ) -> None:
         """Write this tick's numbers into the QP.
 
@@ -235,7 +257,11 @@ class MPCQP:
                 ``k <= n_slots``; slots beyond ``k`` are switched off.
             fish_pos_m: (k, H, 3) predicted fish positions, world NED, m.
             d_soft_m: (k, H) soft standoff distances, m.
-            d_hard_m: (k,) hard minimum distances, m.
+            d_hard_m: (k,) or (k, H) hard minimum distances, m (0: no hard minimum).
+            approach_lo_m_s: (k, H) lower bounds on ``n_ik . v_k`` (minus the allowed closing
+                speed; ``-inf`` where the fish is out of approach range), or None (no limit).
+            blind: ``(heading_rad, bound_m_s (H,))``: sideways speed within ``+-bound`` and
+                backward speed under ``bound`` at every stage, or None (no limit).
         """
         H, k_fish = self.H, len(fish_normal)
         if k_fish > self.n_slots:
@@ -258,7 +284,26 @@ class MPCQP:
         c = np.asarray(self.cfg.pen_centre_m)
         r_eff = self.cfg.pen_radius_m - self.cfg.net_margin_m - self.r_vehicle_m
         hi[self._rows_net : self._rows_net + H] = r_eff + net_normal @ c
+        b0 = self._rows_blind
+        if blind is not None:
+            psi, bound = blind
+            fwd = np.array([np.cos(psi), np.sin(psi)])
+            right = np.array([-np.sin(psi), np.cos(psi)])
+            vals[self._blind_idx[:, 0, :]] = right
+            vals[self._blind_idx[:, 1, :]] = fwd
+            lo[b0 : b0 + 2 * H] = -np.repeat(np.asarray(bound), 2)
+            hi[b0 : b0 + 2 * H : 2] = np.asarray(bound)
+            hi[b0 + 1 : b0 + 2 * H : 2] = INF
+        else:
+            vals[self._blind_idx] = 0.0
+            lo[b0 : b0 + 2 * H] = -INF
+            hi[b0 : b0 + 2 * H] = INF
         vals[self._soft_idx] = 0.0
+        vals[self._appr_idx] = 0.0
+        if k_fish and approach_lo_m_s is not None:
+            vals[self._appr_idx[:k_fish]] = fish_normal
+            a0 = self._rows_appr
+            lo[a0 : a0 + k_fish * H] = np.asarray(approach_lo_m_s).ravel()
         if k_fish:
             vals[self._soft_idx[:k_fish]] = fish_normal
             nf = np.einsum("ikj,ikj->ik", fish_normal, fish_pos_m)
@@ -266,7 +311,10 @@ class MPCQP:
             lo[s0 : s0 + k_fish * H] = (d_soft_m + nf).ravel()
             # The hard minimum: the slack may not exceed d_soft - d_hard, so n.(p - f) >= d_hard.
             r0 = self._rows_slack
-            hi[r0 : r0 + k_fish * H] = np.maximum(d_soft_m - d_hard_m[:, None], 0.0).ravel()
+            dh = np.broadcast_to(
+                np.asarray(d_hard_m, dtype=np.float64).reshape(k_fish, -1), (k_fish, H)
+            )
+            hi[r0 : r0 + k_fish * H] = np.maximum(d_soft_m - dh, 0.0).ravel()
         q = np.concatenate([q_track, self._q_slack])
         self._solver.update(q=q, l=lo, u=hi, Ax=vals[self._order])
 

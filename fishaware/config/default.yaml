@@ -144,6 +144,7 @@ planner:
   slack_quadratic_weight: 200.0  # soft-constraint slack penalty, 1/m^2
   standoff_body_lengths: 3.8  # k_BL: soft standoff in body lengths (plus vehicle radius and z sigma)
   hard_min_body_lengths: 1.0  # hard minimum in body lengths (plus vehicle radius), never planned through
+  hard_horizon_s: 2.0  # the hard minimum binds this far ahead; later stages keep the soft standoff
   fish_extent_body_lengths: 0.95  # the head can be this far ahead of the tracked fin, BL
   max_sigma_m: 0.3  # cap on the sigma term of the standoff, m
   sigma_multiplier: 1.0  # z: standoff grows by z times the position sigma
@@ -159,6 +160,9 @@ planner:
   slowdown_flee_gain: 0.4  # extra reduction for a fish fleeing fast
   flee_speed_ref_m_s: 0.5  # fleeing speed giving the full flee reduction
   min_speed_scale: 0.2  # the slowdown never goes below this fraction
+  approach_range_body_lengths: 4.0  # fish this near (BL + extent + radius) limit the closing speed; 0: off
+  approach_speed_m_s: 0.2  # fastest closing speed on a fish within that range, m/s
+  blind_speed_m_s: 0.25  # with fish tracked: fastest sideways/backward (unseen) speed, m/s
   back_away_speed_m_s: 0.3  # speed of the back-away fallback, m/s
   max_scp_iterations: 1  # QP solves per tick (1: real-time iteration, the plan converges across ticks)
   scp_tolerance_m: 0.005  # SCP stops when the plan moves less than this

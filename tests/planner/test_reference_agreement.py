@@ -12,8 +12,14 @@ from planner.mpc import Planner
 from planner.problem import exact_cost, violations
 from planner.reference_nlp import reference_nlp
 
+# The reference NLP states the standoff problem (tracking, limits, soft standoff, hard minimum
+# over the whole horizon); the fish-aware velocity rows (approach and blind-side speed limits,
+# tests/planner/test_approach.py) are left out of both sides of the comparison.
 CFG = PlannerConfig(
     time_budget_s=0.0,
+    hard_horizon_s=60.0,
+    approach_range_body_lengths=0.0,
+    blind_speed_m_s=5.0,
     max_scp_iterations=30,
     scp_tolerance_m=1e-4,
     osqp_eps_abs=1e-5,

@@ -79,28 +79,35 @@ def test_fish_swimming_at_vehicle_never_planned_through(seed):
     )
 
 
-def test_fish_at_the_vehicle_backs_away_and_then_replans():
+def test_fish_inside_the_hard_minimum_gets_the_fastest_escape_plan():
+    """A fish 0.27 m from the vehicle's centre (well inside 1 BL + radius) swimming across it:
+    no plan can keep the hard minimum, so the bound at each stage is the best escape (the
+    vehicle accelerating away along the fish's normal) and the MPC plans it: the plan keeps
+    farther from it than holding still would at every stage (before, this QP was
+    infeasible and the fallback backed away straight from the fish, into its path)."""
     cfg = CFG
     planner = Planner(cfg)
     now = 0.0
     times = planner.horizon_times(now)
     p = np.array([2.0, 1.0, 6.0])
-    fish_p = p + np.array([0.25, 0.1, 0.0])  # well inside 1 BL + radius
-    fish = constant_velocity_forecast(
-        fish_p[None], np.array([[-0.3, 0.0, 0.0]]), [0.44], times, now
-    )
+    fish_p = p + np.array([0.25, 0.1, 0.0])
+    fish_v = np.array([[-0.3, 0.0, 0.0]])
+    fish = constant_velocity_forecast(fish_p[None], fish_v, [0.44], times, now)
     state = vehicle_state(p, np.zeros(3), 0.0, 0.0, now)
     ref = MissionTrackerRef.at(p, times, now)
     res = planner.solve(state, fish, ref, now)
-    away = (p - fish_p) / np.linalg.norm(p - fish_p)
+    dist = np.linalg.norm(res.path[:, :3] - fish.position_m[0], axis=1)
+    hold = np.linalg.norm(p[None] - fish.position_m[0], axis=1)
+    _, d_hard = standoff_m(fish, cfg, planner.r_vehicle_m)
     print(
         f"fish 0.27 m away: status {res.status.value}, command {res.command.reason} "
-        f"{np.round(res.command.velocity_m_s, 3)}, detail: {res.detail}"
+        f"{np.round(res.command.velocity_m_s, 3)}, detail: {res.detail}; distance over the "
+        f"plan {np.round(dist[::4], 2)} m vs {np.round(hold[::4], 2)} m holding "
+        f"(hard {d_hard[0]:.2f} m)"
     )
-    assert res.status in (PlanStatus.INFEASIBLE, PlanStatus.NOT_CONVERGED, PlanStatus.UNSAFE_PLAN)
-    assert res.command.reason == "back_away"
-    np.testing.assert_allclose(res.command.velocity_m_s, cfg.back_away_speed_m_s * away, atol=1e-9)
-    assert res.command.yaw_rate_rad_s == 0.0
+    assert res.ok and res.command.reason == "mpc"
+    assert "best escape" in res.detail
+    assert np.all(dist >= hold - 1e-3) and dist[7] > hold[7] + 0.05
 
 
 class MissionTrackerRef:
