@@ -11,7 +11,11 @@ goes through:
   the simulated ArduSub), and both in one thread;
 - the ROS graph: ``fishaware ros launch --sim`` in its own process (perception, fish_tracker,
   planner, mavlink_bridge, annotated_image in one multi-threaded executor), fed full-resolution
-  image pairs over DDS by this script at a fixed rate.
+  image pairs over DDS by this script at a fixed rate;
+- the same graph with the perception node reading a recording of the pair itself
+  (``--source FOLDER --fps R --loop``: four BMP copies, read, decoded and perceived in the
+  graph's process, no image over DDS); its latency is from the frame's stamp (taken when it
+  was read) to the cloud's arrival here.
 
 The detector is a cost stand-in: a YOLOv8n-sized random-weight ONNX model (``yolo_like.py``,
 onnxruntime, 2 threads) runs on each image for its cost, and the scene's ground-truth boxes
@@ -233,12 +237,8 @@ class _Client:
         rclpy.shutdown()
 
 
-def ros_graph(L: np.ndarray, R: np.ndarray, work: Path, rates_hz: list[float], seconds: float):
-    from sensor_msgs.msg import Image
-
-    from bridge.ros import convert
-    from bridge.ros.messages import fill_message
-
+def _launch(work: Path, *extra: str) -> subprocess.Popen[bytes]:
+    """``fishaware ros launch --sim --scenario none --detector bench_ros:make_detector EXTRA``."""
     env = {k: v for k, v in os.environ.items() if k != "_ROS_WHEELS_BOOTSTRAP_COMPLETE"}
     env.update(
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONPATH=f"{ROOT}{os.pathsep}{HERE}",
@@ -248,10 +248,28 @@ def ros_graph(L: np.ndarray, R: np.ndarray, work: Path, rates_hz: list[float], s
     os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     cmd = [sys.executable, "-m", "fishaware.cli", "ros", "launch", "--sim", "--scenario", "none",
-           "--detector", "bench_ros:make_detector", "--duration", "600"]  # fmt: skip
-    proc = subprocess.Popen(
+           "--detector", "bench_ros:make_detector", "--duration", "600", *extra]  # fmt: skip
+    return subprocess.Popen(
         cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
     )
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> int | None:
+    proc.send_signal(2)
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+    return proc.returncode
+
+
+def ros_graph(L: np.ndarray, R: np.ndarray, work: Path, rates_hz: list[float], seconds: float):
+    from sensor_msgs.msg import Image
+
+    from bridge.ros import convert
+    from bridge.ros.messages import fill_message
+
+    proc = _launch(work)
     c = _Client()
     results = []
     try:
@@ -290,12 +308,46 @@ def ros_graph(L: np.ndarray, R: np.ndarray, work: Path, rates_hz: list[float], s
         fins = max(c.fins) if c.fins else 0
     finally:
         c.close()
-        proc.send_signal(2)
+        code = _stop(proc)
+    return results, _stats_ms(pub_s), fins, code
+
+
+def ros_graph_direct(
+    L: np.ndarray, R: np.ndarray, work: Path, rates_hz: list[float], seconds: float
+):
+    """The perception node reading a recording of the pair itself (``--source``): no DDS images.
+
+    The recording is an image folder of four copies of the pair (BMP: lossless and cheap to
+    decode, so the rows measure the graph, not a codec; PNG decoding alone held the reader
+    near 1.7 Hz on this host), looped at each rate.
+    """
+    import cv2
+
+    folder = work / "recording"
+    for side, img in (("left", L), ("right", R)):
+        (folder / side).mkdir(parents=True, exist_ok=True)
+        for i in range(4):
+            cv2.imwrite(str(folder / side / f"f{i}.bmp"), img)
+    results, codes = [], []
+    for rate in rates_hz:
+        proc = _launch(work, "--source", str(folder), "--fps", f"{rate:g}", "--loop")
+        c = _Client()
         try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-    return results, _stats_ms(pub_s), fins, proc.returncode
+            t_end = time.monotonic() + 90
+            while len(c.snapshot()["cmd"]) < 5 or not c.fins:
+                if proc.poll() is not None or time.monotonic() > t_end:
+                    raise RuntimeError(f"graph exited or never perceived: {proc.returncode}")
+                time.sleep(0.2)
+            start = c.snapshot()
+            time.sleep(seconds)
+            end = c.snapshot()
+            got = {k: end[k][len(start[k]) :] for k in end}
+            row = _ros_rows(rate, seconds, None, got, dict(c.diag))
+            results.append(row)
+        finally:
+            c.close()
+            codes.append(_stop(proc))
+    return results, codes
 
 
 def _rate_hz(times: list[float]) -> float:
@@ -309,9 +361,11 @@ def _after(times: list[float], t: float) -> float | None:
 
 
 def _ros_rows(rate, seconds, sent, got, diag) -> dict[str, Any]:
+    """Rates, latencies and work per node; ``sent`` None: the graph read the frames itself."""
     obs, fish, cmd = got["obs"], got["fish"], got["cmd"]
-    sent_set = {round(s, 6) for s in sent}
-    obs = [o for o in obs if round(o[1], 6) in sent_set]
+    if sent is not None:
+        sent_set = {round(s, 6) for s in sent}
+        obs = [o for o in obs if round(o[1], 6) in sent_set]
     fish_t = [f[0] for f in fish]
     cmd_t = [x[0] for x in cmd]
     lat: dict[str, list[float]] = {"perception": [], "fish_tracker": [], "planner": [], "graph": []}
@@ -327,7 +381,7 @@ def _ros_rows(rate, seconds, sent, got, diag) -> dict[str, Any]:
             lat["graph"].append(t_cmd - stamp)
     return {
         "input_hz": rate,
-        "pairs": len(sent),
+        "pairs": len(sent) if sent is not None else len(obs),
         "rates": {
             "perception": _rate_hz([o[0] for o in obs]),
             "fish_tracker": _rate_hz(fish_t),
@@ -338,6 +392,19 @@ def _ros_rows(rate, seconds, sent, got, diag) -> dict[str, Any]:
         "work": {k: diag.get(k, {}).get("work_ms", "nan") for k in lat},
         "diag": diag,
     }
+
+
+def _print_graph(row: dict[str, Any], title: str, perception: str, graph: str) -> None:
+    """One graph run's rows: rate, work and latency per node, then end to end."""
+    print(title)
+    for node in ("perception", "fish_tracker", "planner"):
+        med, p90 = row["lat"][node]
+        label = perception if node == "perception" else node
+        print(f"  {label:56s} {row['rates'][node]:8.2f} {float(row['work'][node]):8.1f} "
+              f"{med:10.1f} / {p90:8.1f}")  # fmt: skip
+    print(f"  {'mavlink_bridge (odometry)':56s} {row['rates']['mavlink_bridge']:8.2f}")
+    med, p90 = row["lat"]["graph"]
+    print(f"  {graph:56s} {row['rates']['perception']:8.2f} {'':8s} {med:10.1f} / {p90:8.1f}")
 
 
 def main() -> int:
@@ -364,6 +431,7 @@ def main() -> int:
         ip = in_process(calib, L, R, det, args.frames)
         rates = [float(x) for x in args.rates.split(",")]
         ros, pub_ms, fins, code = ros_graph(L, R, work, rates, args.seconds)
+        direct, direct_codes = ros_graph_direct(L, R, work, rates, args.seconds)
 
     model = "none" if args.model == "none" else f"YOLOv8n-sized @ {args.model} px"
     print(
@@ -378,28 +446,33 @@ def main() -> int:
           f"{p_med:8.1f} {p_med:10.1f} / {_stats_ms(ip['perception'])[1]:8.1f}")  # fmt: skip
     for key, label in (("runtime", "in process: runtime tick (tracker+MPC+link), canned obs"),
                        ("runtime+perception", "in process: perception + runtime tick, one thread")):  # fmt: skip  # noqa: E501
-        med, p90 = _stats_ms(ip[key])
+        med, _p90 = _stats_ms(ip[key])
         lmed, lp90 = _stats_ms(ip[key + " latency"])
         hz = min(10.0, 1e3 / med)  # the runtime ticks at 10 Hz at most
         print(f"{label:58s} {hz:8.2f} {med:8.1f} {lmed:10.1f} / {lp90:8.1f}")
     for row in ros:
         pd = row["diag"].get("perception", {})
-        print(
+        _print_graph(
+            row,
             f"ROS graph, image pairs sent at {row['input_hz']:g} Hz ({row['pairs']} pairs; "
             f"perception so far: paired {pd.get('paired')}, left without right "
-            f"{pd.get('left_without_right')}, right dropped {pd.get('right_dropped')}):"
+            f"{pd.get('left_without_right')}, right dropped {pd.get('right_dropped')}):",
+            "perception",
+            "whole graph: image -> command",
         )
-        for node in ("perception", "fish_tracker", "planner"):
-            med, p90 = row["lat"][node]
-            print(f"  {node:56s} {row['rates'][node]:8.2f} {float(row['work'][node]):8.1f} "
-                  f"{med:10.1f} / {p90:8.1f}")  # fmt: skip
-        print(f"  {'mavlink_bridge (odometry)':56s} {row['rates']['mavlink_bridge']:8.2f}")
-        med, p90 = row["lat"]["graph"]
-        print(f"  {'whole graph: image -> command':56s} {row['rates']['perception']:8.2f} "
-              f"{'':8s} {med:10.1f} / {p90:8.1f}")  # fmt: skip
+    for row in direct:
+        pd = row["diag"].get("perception", {})
+        _print_graph(
+            row,
+            f"ROS graph, perception node reading the recording itself (--source) at "
+            f"{row['input_hz']:g} Hz (read {pd.get('captured')}, newest-wins overwritten "
+            f"{pd.get('overwritten')}, stale {pd.get('stale')}):",
+            "perception (latency: cloud received - frame read)",
+            "whole graph: frame read -> command",
+        )
     print(f"publishing one full-resolution pair from this client: {pub_ms[0]:.1f} ms median")
     print(f"paper (Table 3): SegmentDepth stereo ROS 2 nodes {PAPER_HZ} Hz")
-    print(f"graph exit code after one SIGINT: {code}")
+    print(f"graph exit codes after one SIGINT: {code} (topics), {direct_codes} (--source)")
     return 0
 
 

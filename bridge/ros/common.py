@@ -1,4 +1,4 @@
-"""What every fishaware node shares: topic names, QoS profiles and per-node health.
+"""What every fishaware node shares: topic names, QoS profiles, the clock and per-node health.
 
 Topics follow REP-105 frames (``odom`` ENU, ``base_link`` FLU, ``camera_*_optical_frame``);
 the names match the MCAP recorder's (``bridge.recording.TOPICS``), plus the camera topics.
@@ -10,9 +10,12 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from bridge.ros import convert
+from bridge.ros.messages import fill_message
 
 LEFT_IMAGE = "/fishaware/stereo/left/image_raw"
 RIGHT_IMAGE = "/fishaware/stereo/right/image_raw"
@@ -98,3 +101,26 @@ def diagnostics(
     return convert.diagnostic_array(
         stamp_s, [(f"fishaware/{node_name}", convert.status_value(level), message, values)]
     )
+
+
+def now_s(node: Node) -> float:
+    """The node's ROS clock, s (sim time when the node runs with ``use_sim_time``)."""
+    return float(node.get_clock().now().nanoseconds) * 1e-9
+
+
+class Health:
+    """A node's RateStats published as a DiagnosticArray at 1 Hz (of the node's clock)."""
+
+    def __init__(self, node: Node, name: str) -> None:
+        self.node, self.name = node, name
+        self.stats = RateStats()
+        self.level, self.message = 0, "ok"
+        self.extra: dict[str, str] = {}
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, STATE_QOS)
+        node.create_timer(1.0, self.publish)
+
+    def publish(self) -> None:
+        """Publish the current rate, work time, level, message and extra values."""
+        values = {**self.stats.values(), **self.extra}
+        d = diagnostics(now_s(self.node), self.name, self.level, self.message, values)
+        self._pub.publish(fill_message(DiagnosticArray(), d))

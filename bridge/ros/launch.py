@@ -3,8 +3,10 @@
 All nodes share one ``MultiThreadedExecutor`` (each node's callbacks stay serialised, nodes run
 in parallel). One SIGINT/SIGTERM shuts the executor down, stops the vehicle through the link
 and closes it (the signals are taken synchronously by the main thread, see ``wait_for_stop``).
-Without ``--sim`` the graph reads a recording (``--source``) or subscribes to camera topics
-published by someone else, and talks to the autopilot at ``--url``; with ``--sim`` it
+Without ``--sim`` the graph reads a recording (``--source``: the perception node reads it
+directly when there is a ``--detector``, unless ``--image-topics`` puts it on the camera topics
+through a stereo_source node) or subscribes to camera topics published by someone else, and
+talks to the autopilot at ``--url``; with ``--sim`` it
 starts the simulated ArduSub on a free loopback port and flies it: in a scenario's world
 (``--scenario``, default net_inspection; ``sim_tests/ros_sim.py``), whose fish reach the graph
 from the observation model on the perception node's topic and whose metrics go to
@@ -42,6 +44,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--source", default=None, help="video / side-by-side video / image folder")
     p.add_argument("--right", default=None, help="right video when --source is the left one")
     p.add_argument("--fps", type=float, default=25.0, help="recording frame rate, Hz")
+    p.add_argument("--loop", action="store_true", help="restart the recording at its end")
+    p.add_argument(
+        "--image-topics",
+        action="store_true",
+        help="with --source and --detector: publish the recording on the image topics (a "
+        "stereo_source node) for the perception node to subscribe to, instead of the "
+        "perception node reading it directly (no images over DDS)",
+    )
     p.add_argument(
         "--detector",
         default=None,
@@ -107,12 +117,14 @@ def _detector(spec: str | None) -> Any:
 def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
     """The graph's nodes and the resources to close after it (links, servers)."""
     from bridge.ros import nodes
+    from bridge.ros.perception_node import PerceptionNode
     from bridge.ros.source import StereoSource
     from estimation.config import EstimationConfig
     from fishaware.mission import MissionConfig
     from fishaware.rig import StereoRigConfig, VehicleBodyConfig
     from perception.calibration import StereoCalibration
-    from perception.depth import DepthConfig
+    from perception.routes import RoutesConfig
+    from perception.runner import PerceptionConfig
     from planner.config import PlannerConfig
 
     src = args.config or "default config"
@@ -148,11 +160,20 @@ def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
         nodes.AnnotatedImageNode(),
     ]
     calib = StereoCalibration.from_rig(rig)
+    direct = detector is not None and args.source is not None and not args.image_topics
     if detector is not None:
-        depth = _section(data.get("perception", {}) or {}, "depth", DepthConfig, src)
-        graph.append(nodes.PerceptionNode(detector, calib, depth))
-    if args.source is not None:
-        frames = iter(StereoSource(args.source, args.right, args.fps))
+        # The runtime's perception stage: perception.route picks the depth route.
+        graph.append(
+            PerceptionNode(
+                detector, calib, _section(data, "perception", PerceptionConfig, src),
+                _section(data, "perception_routes", RoutesConfig, src),
+                source=args.source if direct else "", source_right=args.right or "",
+                source_fps=args.fps, source_loop=args.loop, config_source=src,
+            )
+        )  # fmt: skip
+    if args.source is not None and not direct:
+        recording = StereoSource(args.source, args.right, args.fps)
+        frames = _looped(recording, args.fps) if args.loop else iter(recording)
         # On sim time the world publishes /clock; the source stamps frames with it.
         graph.append(nodes.StereoSourceNode(frames, calib, args.fps, publish_clock=sim is None))
     closers: list[Any] = []
@@ -173,6 +194,21 @@ def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
         closers.insert(0, link)
         graph.append(nodes.MavlinkBridgeNode(link))
     return graph, closers
+
+
+def _looped(recording: Any, fps: float) -> Any:
+    """The recording's frames over and over, each pass stamped on after the last (``--loop``)."""
+    import dataclasses
+
+    offset_s = 0.0
+    while True:
+        n = 0
+        for frame in recording:
+            yield dataclasses.replace(frame, stamp_s=frame.stamp_s + offset_s)
+            n += 1
+        if n == 0:
+            return
+        offset_s += n / fps
 
 
 def uses_sim_time(args: argparse.Namespace) -> bool:

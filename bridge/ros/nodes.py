@@ -5,8 +5,9 @@ keeps callbacks to "convert in, call the core, convert out". The cores are passe
 ``bridge.ros.launch`` from the config), so a test can hand a node any detector or link.
 
 - ``stereo_source`` (``StereoSource``): left/right ``Image`` + ``CameraInfo``, ``/clock``.
-- ``perception`` (``Detector`` + ``StereoDepth`` + ``StereoSync``): both images in, the
-  observation cloud out.
+- ``perception`` (in ``bridge.ros.perception_node``): the perception stage
+  (detector, ByteTrack, the configured depth route) on both images, from the image topics or
+  read directly from a recording; the observation cloud out.
 - ``fish_tracker`` (``FishTracker`` + ``PoseHistory``): observations and odometry in, the
   fish cloud and markers out (the markers' standoff follows the planner's k_BL).
 - ``planner`` (``Planner`` + ``MissionTracker``): fish and odometry in, ``TwistStamped`` and
@@ -28,7 +29,6 @@ from typing import Any
 import cv2
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -44,41 +44,16 @@ from visualization_msgs.msg import MarkerArray
 from bridge.ros import common, convert
 from bridge.ros.messages import fill_message
 from bridge.ros.params import ConfigParameters
-from bridge.ros.sync import StereoSync, SyncConfig
 from estimation.config import EstimationConfig
 from estimation.forecast import predict
 from estimation.pose_history import PoseHistory
 from estimation.tracker import FishTracker
-from fishaware.frames import Frame
 from fishaware.mission import MissionConfig, MissionTracker
 from fishaware.rig import StereoRigConfig, VehicleBodyConfig
 from fishaware.types import FishObservations, FishTracks, StereoFrame, VehicleState
 from perception.calibration import StereoCalibration
-from perception.depth import DepthConfig, StereoDepth
-from perception.detector import Detector
 from planner.config import PlannerConfig
 from planner.mpc import Planner
-
-
-def _now_s(node: Node) -> float:
-    return float(node.get_clock().now().nanoseconds) * 1e-9
-
-
-class _Health:
-    """A node's RateStats published as a DiagnosticArray at 1 Hz."""
-
-    def __init__(self, node: Node, name: str) -> None:
-        self.node, self.name = node, name
-        self.stats = common.RateStats()
-        self.level, self.message = 0, "ok"
-        self.extra: dict[str, str] = {}
-        self._pub = node.create_publisher(DiagnosticArray, common.DIAGNOSTICS, common.STATE_QOS)
-        node.create_timer(1.0, self.publish)
-
-    def publish(self) -> None:
-        values = {**self.stats.values(), **self.extra}
-        d = common.diagnostics(_now_s(self.node), self.name, self.level, self.message, values)
-        self._pub.publish(fill_message(DiagnosticArray(), d))
 
 
 class StereoSourceNode(Node):
@@ -109,7 +84,7 @@ class StereoSourceNode(Node):
         self._left_info = self.create_publisher(CameraInfo, common.LEFT_INFO, common.INFO_QOS)
         self._right_info = self.create_publisher(CameraInfo, common.RIGHT_INFO, common.INFO_QOS)
         self._clock_pub = self.create_publisher(Clock, "/clock", common.STATE_QOS)
-        self.health = _Health(self, name)
+        self.health = common.Health(self, name)
         self.create_timer(1.0 / rate_hz, self._tick)
 
     def _tick(self) -> None:
@@ -121,7 +96,7 @@ class StereoSourceNode(Node):
             self.health.message = "recording finished"
             return
         t0 = time.perf_counter()
-        stamp_s = frame.stamp_s if self.publish_clock else _now_s(self)
+        stamp_s = frame.stamp_s if self.publish_clock else common.now_s(self)
         if self.publish_clock:
             clock = Clock()
             fill_message(clock, {"clock": convert.stamp(stamp_s)})
@@ -158,84 +133,6 @@ def publish_stereo(node: Any, frame: StereoFrame, stamp_s: float, calib: StereoC
     left, right = camera_infos(calib, stamp_s)
     node._left_info.publish(fill_message(CameraInfo(), left))
     node._right_info.publish(fill_message(CameraInfo(), right))
-
-
-class PerceptionNode(Node):
-    """Pairs left/right images by stamp itself and turns each pair into fish observations.
-
-    The image path (detection on both images, stereo matching, sub-pixel disparity,
-    triangulation) stays in this process; only the observation cloud leaves it.
-
-    Args:
-        detector: finds fins in one image (``perception.detector.Detector``).
-        calib: the stereo calibration.
-        depth_cfg: SegmentDepth / BBoxDepth settings.
-        sync_cfg: how images are paired.
-    """
-
-    def __init__(
-        self,
-        detector: Detector,
-        calib: StereoCalibration,
-        depth_cfg: DepthConfig,
-        sync_cfg: SyncConfig | None = None,
-        name: str = "perception",
-    ) -> None:
-        super().__init__(name)
-        self.detector = detector
-        self.depth = StereoDepth(calib, depth_cfg)
-        self.sync_params = ConfigParameters(
-            self,
-            SyncConfig,
-            sync_cfg or SyncConfig(),
-            runtime=["max_wait_s"],
-            section="sync",
-            prefix="sync.",
-        )
-        self.sync = StereoSync(self.sync_params.value)
-        self.sync_params.on_change(self._sync_changed)
-        self._pub = self.create_publisher(PointCloud2, common.OBSERVATIONS, common.STATE_QOS)
-        self.create_subscription(Image, common.LEFT_IMAGE, self._on_left, common.IMAGE_QOS)
-        self.create_subscription(Image, common.RIGHT_IMAGE, self._on_right, common.IMAGE_QOS)
-        self.health = _Health(self, name)
-        self.mono_frames = 0
-
-    def _sync_changed(self, cfg: SyncConfig) -> None:
-        self.sync.cfg = cfg
-
-    def _on_left(self, msg: Image) -> None:
-        self._run(
-            self.sync.add_left(convert.stamp_to_s(msg.header.stamp), convert.image_array(msg))
-        )
-
-    def _on_right(self, msg: Image) -> None:
-        self._run(
-            self.sync.add_right(convert.stamp_to_s(msg.header.stamp), convert.image_array(msg))
-        )
-
-    def _run(self, frames: list[StereoFrame]) -> None:
-        for frame in frames:
-            if frame.right is None:
-                self.mono_frames += 1  # no right image: no stereo depth for this exposure
-                continue
-            t0 = time.perf_counter()
-            obs = self.process(frame)
-            self._pub.publish(fill_message(PointCloud2(), convert.observation_cloud(obs)))
-            self.health.stats.record(time.perf_counter() - t0)
-        self.health.extra = {
-            "paired": str(self.sync.paired),
-            "left_without_right": str(self.sync.left_alone),
-            "right_dropped": str(self.sync.right_dropped),
-        }
-        self.health.level = 1 if self.sync.left_alone else 0
-
-    def process(self, frame: StereoFrame) -> FishObservations:
-        """The stereo image path on one pair (the same calls the runtime makes)."""
-        assert frame.right is not None  # callers skip mono frames
-        left = self.detector.detect(frame.left, frame.stamp_s, Frame.CAM_LEFT_OPTICAL)
-        right = self.detector.detect(frame.right, frame.stamp_s, Frame.CAM_RIGHT_OPTICAL)
-        obs, _ = self.depth.process(frame.left, frame.right, left, right)
-        return obs
 
 
 class FishTrackerNode(Node):
@@ -285,8 +182,8 @@ class FishTrackerNode(Node):
         self._markers = self.create_publisher(MarkerArray, common.FISH_MARKERS, common.STATE_QOS)
         self.create_subscription(PointCloud2, common.OBSERVATIONS, self._on_obs, common.STATE_QOS)
         self.create_subscription(Odometry, common.ODOMETRY, self._on_odom, common.STATE_QOS)
-        self.create_timer(0.1, lambda: self._release(_now_s(self)))  # no odometry: give up
-        self.health = _Health(self, name)
+        self.create_timer(0.1, lambda: self._release(common.now_s(self)))  # no odometry: give up
+        self.health = common.Health(self, name)
 
     def _on_planner_k(self, param: ParameterMsg) -> None:
         value = parameter_value_to_python(param.value)
@@ -316,12 +213,12 @@ class FishTrackerNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         self.history.add_state(convert.vehicle_state_from_odometry(msg))
-        self._release(_now_s(self))
+        self._release(common.now_s(self))
 
     def _on_obs(self, msg: PointCloud2) -> None:
         obs = convert.observations_from_cloud(msg)
         bisect.insort(self._pending, obs, key=lambda o: o.stamp_s)
-        self._release(_now_s(self))
+        self._release(common.now_s(self))
 
     def _release(self, now_s: float) -> None:
         """Track the waiting observations the pose history now covers, oldest first.
@@ -395,7 +292,7 @@ class PlannerNode(Node):
         self._path = self.create_publisher(Path, common.PLAN, common.STATE_QOS)
         self.create_subscription(PointCloud2, common.FISH, self._on_fish, common.STATE_QOS)
         self.create_subscription(Odometry, common.ODOMETRY, self._on_odom, common.STATE_QOS)
-        self.health = _Health(self, name)
+        self.health = common.Health(self, name)
         self.create_timer(1.0 / rate_hz, self._tick)
 
     def _config_changed(self, cfg: PlannerConfig) -> None:
@@ -417,7 +314,7 @@ class PlannerNode(Node):
         if state is None or mission is None:
             self.health.message = "waiting for odometry"
             return
-        now_s = max(_now_s(self), state.stamp_s)
+        now_s = max(common.now_s(self), state.stamp_s)
         t0 = time.perf_counter()
         with self._lock:
             planner = self.planner
@@ -476,19 +373,19 @@ class MavlinkBridgeNode(Node):
         self._stopped = True
         self._odom = self.create_publisher(Odometry, common.ODOMETRY, common.STATE_QOS)
         self.create_subscription(TwistStamped, common.CMD_VEL, self._on_cmd, common.COMMAND_QOS)
-        self.health = _Health(self, name)
+        self.health = common.Health(self, name)
         self.create_timer(1.0 / rate_hz, self._tick)
         self.commands = 0
 
     def _on_cmd(self, msg: TwistStamped) -> None:
         self.link.send_velocity(convert.velocity_command_from_twist(msg, "ros"))
-        self._last_cmd_s = _now_s(self)
+        self._last_cmd_s = common.now_s(self)
         self._stopped = False
         self.commands += 1
 
     def _tick(self) -> None:
         t0 = time.perf_counter()
-        if not self._stopped and _now_s(self) - self._last_cmd_s > self.command_timeout_s:
+        if not self._stopped and common.now_s(self) - self._last_cmd_s > self.command_timeout_s:
             self.link.stop()
             self._stopped = True
         state = self.link.latest_state(self.max_age_s)
@@ -517,7 +414,7 @@ class AnnotatedImageNode(Node):
         self.create_subscription(CameraInfo, common.LEFT_INFO, self._on_info, common.INFO_QOS)
         self.create_subscription(Image, common.LEFT_IMAGE, self._on_image, common.IMAGE_QOS)
         self.create_subscription(PointCloud2, common.OBSERVATIONS, self._on_obs, common.STATE_QOS)
-        self.health = _Health(self, name)
+        self.health = common.Health(self, name)
 
     @staticmethod
     def _key(stamp: TimeMsg) -> int:
