@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -30,25 +31,25 @@ PLAN = "/fishaware/plan"
 ANNOTATED = "/fishaware/stereo/left/annotated"
 DIAGNOSTICS = "/diagnostics"
 
+
+def _qos(**policies: Any) -> QoSProfile:
+    """A QoS profile (rclpy's constructor takes untyped keyword arguments)."""
+    return QoSProfile(**policies)  # type: ignore[no-untyped-call]
+
+
 #: Images: reliable (a lost right image is a lost measurement), shallow (old frames are useless).
-IMAGE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=4, reliability=ReliabilityPolicy.RELIABLE
-)
+IMAGE_QOS = _qos(history=HistoryPolicy.KEEP_LAST, depth=4, reliability=ReliabilityPolicy.RELIABLE)
 #: camera_info: reliable, latched so a late subscriber gets the calibration at once.
-INFO_QOS = QoSProfile(
+INFO_QOS = _qos(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 #: Per-frame results and state: reliable, a few deep.
-STATE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE
-)
+STATE_QOS = _qos(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE)
 #: Commands: only the newest matters.
-COMMAND_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE
-)
+COMMAND_QOS = _qos(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 
 
 @dataclass

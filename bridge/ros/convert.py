@@ -129,7 +129,7 @@ def _largest_sigma(cov: FloatArray) -> FloatArray:
     if len(cov) == 0:
         return np.zeros(0)
     lam = np.linalg.eigvalsh(0.5 * (cov + np.swapaxes(cov, -1, -2)))[:, -1]
-    return np.sqrt(np.maximum(lam, 0.0))
+    return np.asarray(np.sqrt(np.maximum(lam, 0.0)), dtype=np.float64)
 
 
 def fish_cloud_array(tracks: FishTracks) -> np.ndarray[Any, np.dtype[np.void]]:

@@ -279,7 +279,12 @@ def drain(executor: Any, timeout_s: float = 5.0) -> list[BaseException]:
     pool = getattr(executor, "_executor", None)
     if pool is not None:
         done = threading.Event()
-        waiter = threading.Thread(target=lambda: (pool.shutdown(wait=True), done.set()))
+
+        def _wait() -> None:
+            pool.shutdown(wait=True)
+            done.set()
+
+        waiter = threading.Thread(target=_wait)
         waiter.start()
         done.wait(timeout_s)
     errors: list[BaseException] = []

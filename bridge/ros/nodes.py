@@ -112,12 +112,13 @@ class StereoSourceNode(Node):
 def camera_infos(calib: StereoCalibration, stamp_s: float) -> tuple[dict[str, Any], dict[str, Any]]:
     """Left and right CameraInfo dicts of a calibration (K, D, rectification R1/R2, P1/P2)."""
     w, h = calib.image_width_px, calib.image_height_px
-    left = convert.camera_info(
-        stamp_s, convert.CAMERA_FRAME, w, h, calib.K1, calib.D1, calib.R1, calib.P1
-    )  # type: ignore[arg-type]
+    R1, R2, P1, P2 = calib.R1, calib.R2, calib.P1, calib.P2
+    if R1 is None or R2 is None or P1 is None or P2 is None:  # StereoCalibration sets them
+        raise ValueError("camera_info: expected a rectified calibration (R1 R2 P1 P2), found none")
+    left = convert.camera_info(stamp_s, convert.CAMERA_FRAME, w, h, calib.K1, calib.D1, R1, P1)
     right = convert.camera_info(
-        stamp_s, convert.CAMERA_RIGHT_FRAME, w, h, calib.K2, calib.D2, calib.R2, calib.P2
-    )  # type: ignore[arg-type]
+        stamp_s, convert.CAMERA_RIGHT_FRAME, w, h, calib.K2, calib.D2, R2, P2
+    )
     return left, right
 
 
@@ -191,7 +192,7 @@ class FishTrackerNode(Node):
             return
         self.standoff_body_lengths = value
         self.planner_k_source = "planner parameter event"
-        self._k_timer.cancel()  # an announced change is newer than any answer still to come
+        self._k_timer.cancel()  # type: ignore[no-untyped-call]  # an announced change is newer than any answer still to come
 
     def _ask_planner_k(self) -> None:
         if self._k_future is not None or not self._k_client.service_is_ready():
@@ -206,10 +207,10 @@ class FishTrackerNode(Node):
         reply = None if future.exception() is not None else future.result()
         values = [] if reply is None else reply.values
         if values and values[0].type == ParameterType.PARAMETER_DOUBLE:
-            if not self._k_timer.is_canceled():
+            if not self._k_timer.is_canceled():  # type: ignore[no-untyped-call]
                 self.standoff_body_lengths = float(values[0].double_value)
                 self.planner_k_source = "planner get_parameters"
-            self._k_timer.cancel()
+            self._k_timer.cancel()  # type: ignore[no-untyped-call]
 
     def _on_odom(self, msg: Odometry) -> None:
         self.history.add_state(convert.vehicle_state_from_odometry(msg))
@@ -442,9 +443,9 @@ class AnnotatedImageNode(Node):
             return
         t0 = time.perf_counter()
         msg, obs = self._images.pop(key), self._obs.pop(key)
-        img = np.array(convert.image_array(msg))
+        img = np.array(convert.image_array(msg), dtype=np.uint8)
         if img.ndim == 2:
-            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+            img = np.asarray(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
         annotate(img, obs, self._K)
         d = convert.image(convert.stamp_to_s(msg.header.stamp), msg.header.frame_id, img)
         self._pub.publish(fill_message(Image(), d))

@@ -127,7 +127,7 @@ class PerceptionNode(Node):
         if self.live is not None:
             self.live.close()
         self.perception.close()
-        super().destroy_node()
+        super().destroy_node()  # type: ignore[no-untyped-call]
 
     # ------------------------------------------------------------------ a recording, directly
     def _poll_source(self) -> None:

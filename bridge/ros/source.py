@@ -119,11 +119,13 @@ class StereoSource:
                 if not ok:
                     return
                 t = self.start_s + i / self.fps
+                left_img: NDArray[np.uint8] = np.asarray(img, dtype=np.uint8)
                 if right is None:
-                    yield StereoFrame.from_side_by_side(img, t, i)
+                    yield StereoFrame.from_side_by_side(left_img, t, i)
                 else:
                     ok_r, img_r = right.read()
-                    yield StereoFrame(t, img, img_r if ok_r else None, i)
+                    right_img = np.asarray(img_r, dtype=np.uint8) if ok_r else None
+                    yield StereoFrame(t, left_img, right_img, i)
                 i += 1
         finally:
             left.release()
