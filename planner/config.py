@@ -104,8 +104,12 @@ class PlannerConfig:
         0.25,
         0.01,
         5.0,
-        "with fish tracked, the fastest sideways or backward speed (where the forward camera "
-        "cannot see fish to slow for), m/s; at or above the speed limits: off",
+        "in a school (fish tracked within blind_memory_s), the fastest sideways, backward or "
+        "vertical speed (where the forward camera cannot see fish to slow for), m/s; at or "
+        "above the speed limits: off",
+    )
+    blind_memory_s: float = spec(
+        10.0, 0.0, 3600.0, "the blind-side limit holds this long after the last fish tracked, s"
     )
     approach_speed_m_s: float = spec(
         0.2,

@@ -128,6 +128,7 @@ class Planner:
         self._qps: dict[int, MPCQP] = {}
         self._prev: tuple[FloatArray, FloatArray, FloatArray] | None = None  # times, X, U
         self._u_prev = np.zeros(NU)
+        self._last_fish_s = -np.inf  # when a fish was last in the forecast (blind-side limit)
         self.last_problem: MPCProblem | None = None
         self.last_initial_guess: tuple[FloatArray, FloatArray] | None = None
         self.reach_speed_m_s = float(
@@ -198,16 +199,22 @@ class Planner:
         theta = pack_theta(self._u_prev, p_ref, yaw_ref, reference.velocity_m_s)
         q_track = self.model.q(theta)
         cap, cap_v, cap_r = stage_limits(cfg, x0, scale)
-        self.last_problem = MPCProblem(x0, theta, F, ds, dh, cap, cap_v, cap_r, self.r_vehicle_m)
         blind = None
-        if len(fish) and cfg.blind_speed_m_s < cfg.max_speed_horizontal_m_s:
-            # with fish about, sideways and backward (unseen) speed stays low; faster now, the
-            # bound follows braking at 90 % of the acceleration limit (the QP stays feasible)
+        if len(fish):
+            self._last_fish_s = now_s
+        in_school = now_s - self._last_fish_s <= cfg.blind_memory_s
+        if in_school and cfg.blind_speed_m_s < cfg.max_speed_horizontal_m_s:
+            # in a school, sideways, backward and vertical (unseen) speed stays low; faster
+            # now, the bound follows braking at 90 % of the acceleration limits (QP feasible)
             c, s_ = np.cos(x0[3]), np.sin(x0[3])
             v_side, v_back = abs(-s_ * x0[4] + c * x0[5]), max(0.0, -(c * x0[4] + s_ * x0[5]))
-            brake = 0.9 * cfg.max_accel_horizontal_m_s2 * (times - now_s)
+            t_k = times - now_s
+            brake = 0.9 * cfg.max_accel_horizontal_m_s2 * t_k
             bound = np.maximum(cfg.blind_speed_m_s, max(v_side, v_back) - brake)
             blind = (float(x0[3]), bound)
+            brake_v = 0.9 * cfg.max_accel_vertical_m_s2 * t_k
+            cap_v = np.minimum(cap_v, np.maximum(cfg.blind_speed_m_s, abs(float(x0[6])) - brake_v))
+        self.last_problem = MPCProblem(x0, theta, F, ds, dh, cap, cap_v, cap_r, self.r_vehicle_m)
         X_lin, U_lin = self._initial_guess(times, x0)
         self.last_initial_guess = (X_lin.copy(), U_lin.copy())
         converged = False

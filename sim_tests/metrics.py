@@ -45,6 +45,7 @@ class MetricsRecorder:
         self.yaw_rad: list[float] = []
         self.progress: list[float] = []
         self.below_standoff_s = 0.0
+        self.intruding_s = 0.0
         self.below_hard_min_s = 0.0
         self.recorded_s = 0.0
         edges = np.arange(0.0, m.histogram_max_bl + 1e-9, m.histogram_bin_bl)
@@ -88,10 +89,11 @@ class MetricsRecorder:
         L = school.body_length_m
         if self.cfg.vehicle.present:
             reach = m.histogram_max_bl * float(L.max()) if len(L) else 0.0
-            d_m, _ = body_distance(vehicle, school.centre_m, school.direction, L, reach)
+            d_m, away = body_distance(vehicle, school.centre_m, school.direction, L, reach)
             d_bl = d_m / L
+            closing = away @ vehicle.velocity_m_s  # the vehicle's speed toward each fish
         else:  # the fish ignore an absent vehicle: no clearance to measure
-            d_m = d_bl = np.zeros(0)
+            d_m = d_bl = closing = np.zeros(0)
         i = int(np.argmin(d_bl)) if len(d_bl) else -1
         self.t_s.append(now_s)
         self.min_clearance_bl.append(float(d_bl[i]) if i >= 0 else math.inf)
@@ -104,6 +106,8 @@ class MetricsRecorder:
         self.recorded_s += dt_s
         if within:
             self.below_standoff_s += dt_s
+            if np.any((d_bl < m.standoff_bl) & (closing > m.intrusion_speed_m_s)):
+                self.intruding_s += dt_s
         if np.any(d_bl < m.hard_min_bl):
             self.below_hard_min_s += dt_s
         h, _ = np.histogram(d_bl, bins=self.hist_edges_bl)
@@ -194,6 +198,7 @@ class MetricsRecorder:
                 float(np.median(finite)) if len(finite) else math.inf
             ),
             "time_below_standoff_fraction": self.below_standoff_s / dur if dur else 0.0,
+            "time_intruding_fraction": self.intruding_s / dur if dur else 0.0,
             "time_below_hard_min_fraction": self.below_hard_min_s / dur if dur else 0.0,
             "fish_within_standoff_mean": float(np.mean(self.fish_within_standoff))
             if self.fish_within_standoff

@@ -52,6 +52,9 @@ class MetricsConfig:
     """What the run measures."""
 
     standoff_bl: float = spec(3.8, 0.0, 50.0, "standoff for time_below_standoff_fraction, BL")
+    intrusion_speed_m_s: float = spec(
+        0.05, 0.0, 5.0, "closing faster than this on a fish inside the standoff is an intrusion"
+    )
     hard_min_bl: float = spec(1.0, 0.0, 50.0, "hard minimum clearance for reports, BL")
     histogram_max_bl: float = spec(20.0, 1.0, 200.0, "distance histogram range, BL")
     histogram_bin_bl: float = spec(0.25, 0.01, 10.0, "distance histogram bin width, BL")
@@ -79,6 +82,13 @@ class ScenarioConfig:
         None, doc="spawn the fish around this point instead of over the whole torus, m"
     )
     spawn_radius_m: float = spec(5.0, 0.1, 200.0, "half size of that spawn region, m")
+    settle_s: float = spec(
+        0.0,
+        0.0,
+        3600.0,
+        "fish swim this long around the stationary vehicle before t = 0 (a vehicle that "
+        "descends and waits, not fish spawned inside its hull), s",
+    )
     vehicle: VehicleSetup = field(default_factory=VehicleSetup)
     rig: StereoRigConfig = field(default_factory=StereoRigConfig)
     observation: ObservationConfig = field(default_factory=ObservationConfig)

@@ -93,14 +93,14 @@ def run_case(
     return m
 
 
-ROW = "{:<22} {:>4} {:>9} {:>9} {:>8} {:>9} {:>8} {:>9} {:>8} {:>7} {:>6}"
+ROW = "{:<22} {:>4} {:>9} {:>9} {:>7} {:>8} {:>9} {:>8} {:>9} {:>8} {:>7} {:>7} {:>6}"
 
 
 def header() -> str:
     """Column titles of the SIL table."""
     return ROW.format(
-        "case", "seed", "clear_BL", "below_%", "prog_%", "startle", "base_st", "base_clr",
-        "base_bl%", "cmd_Hz", "fb_%",
+        "case", "seed", "clear_BL", "below_%", "intr_%", "prog_%", "startle", "base_st",
+        "base_clr", "base_bl%", "base_in%", "cmd_Hz", "fb_%",
     )  # fmt: skip
 
 
@@ -111,11 +111,13 @@ def row(aware: dict[str, Any], base: dict[str, Any] | None) -> str:
         aware["seed"],
         f"{aware['min_clearance_body_lengths']:.2f}",
         f"{100 * aware['time_below_standoff_fraction']:.1f}",
+        f"{100 * aware['time_intruding_fraction']:.1f}",
         f"{100 * aware['task_progress']:.0f}",
         aware["startle_events"],
         "-" if base is None else base["startle_events"],
         "-" if base is None else f"{base['min_clearance_body_lengths']:.2f}",
         "-" if base is None else f"{100 * base['time_below_standoff_fraction']:.1f}",
+        "-" if base is None else f"{100 * base['time_intruding_fraction']:.1f}",
         f"{aware['closed_loop']['command_rate_hz']:.2f}",
         f"{100 * aware['closed_loop']['mode_fraction'].get('planner_fallback', 0.0):.1f}",
     )

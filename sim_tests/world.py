@@ -54,6 +54,15 @@ class World:
             cfg.spawn_radius_m,
         )
         self.static_objects = [Shape.from_config(o) for o in cfg.objects]
+        if cfg.settle_s > 0:
+            # the school settles around the stationary vehicle (time runs up to t = 0); what
+            # it did meanwhile is not part of the run
+            steps = max(1, int(np.ceil(cfg.settle_s / cfg.dt_s)))
+            objects = self.intrusive_objects()
+            for k in range(steps):
+                self.school.step(cfg.dt_s, (k - steps) * cfg.dt_s, objects)
+            self.school.startle_events = self.school.startled_fish = 0
+            self.school.event_log.clear()
         self.camera = StereoObservationModel(
             cfg.rig, cfg.observation, np.random.default_rng(camera_ss)
         )

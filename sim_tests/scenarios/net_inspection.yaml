@@ -5,6 +5,7 @@ description: Transect along the net wall (2 m from the net, 8 m deep, 40 deg of 
 duration_s: 100.0
 dt_s: 0.1
 seed: 1
+settle_s: 20.0
 controller: open_loop
 pen: {centre_m: [0.0, 0.0], radius_m: 25.0, depth_m: 20.0}
 current: {mean_m_s: [0.05, 0.02, 0.0], variation_m_s: 0.03, variation_period_s: 300.0}

@@ -4,6 +4,7 @@ name: school_at_vehicle
 description: Vehicle holds station 6 m inside the net facing the oncoming school (fish swim at it).
 duration_s: 60.0
 seed: 5
+settle_s: 20.0
 pen: {radius_m: 25.0, depth_m: 20.0}
 school: {n_fish: 600, depth_min_m: 6.0, depth_max_m: 10.0, radial_min_fraction: 0.6, radial_max_fraction: 0.9}
 spawn_centre_m: [17.0, -7.0, 8.0]

@@ -3,6 +3,7 @@ name: station_keeping
 description: Hold position 7 m inside the net at 8 m depth, in the circling school, for 90 s.
 duration_s: 90.0
 seed: 2
+settle_s: 20.0
 pen: {radius_m: 25.0, depth_m: 20.0}
 school: {n_fish: 300}
 vehicle:

@@ -4,6 +4,7 @@ name: transit
 description: Cross the pen west to east through the centre at 6 m depth (crosses the school twice).
 duration_s: 150.0
 seed: 3
+settle_s: 20.0
 pen: {radius_m: 25.0, depth_m: 20.0}
 school: {n_fish: 300}
 vehicle:

@@ -3,6 +3,7 @@ name: turbid
 description: Net inspection transect in turbid water (visibility 2.5 m).
 duration_s: 100.0
 seed: 6
+settle_s: 20.0
 pen: {radius_m: 25.0, depth_m: 20.0}
 school: {n_fish: 300}
 vehicle:
