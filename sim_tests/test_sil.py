@@ -39,11 +39,16 @@ def test_sil_case_over_seeds(name):
     gap = np.array([m["closed_loop"]["max_command_gap_s"] for m in aware])
     st = sum(m["startle_events"] for m in aware)
     st_base = sum(m["startle_events"] for m in base)
+    intr = np.array([m["time_intruding_fraction"] for m in aware])
+    intr_base = np.array([m["time_intruding_fraction"] for m in base])
     print(
         f"{name}: min clearance {clear.min():.2f} BL, below standoff mean {below.mean():.1%} "
-        f"(baseline {below_base.mean():.1%}), startles {st} (baseline {st_base}), progress "
+        f"(baseline {below_base.mean():.1%}), closing on a fish inside it {intr.mean():.1%} "
+        f"(baseline {intr_base.mean():.1%}), startles {st} (baseline {st_base}), progress "
         f"{progress.min():.0%}-{progress.max():.0%}, command rate {rate.min():.2f} Hz"
     )
+    # intrusion never exceeds the time below standoff it is part of
+    assert np.all(intr <= below + 1e-12) and np.all(intr_base <= below_base + 1e-12)
     # The planner's command rate is held: 10 Hz in sim time. A tick withholds its command only
     # when a watchdog says so (telemetry a starved receiver thread stamped late on a busy host).
     assert rate.min() >= 9.0 and gap.max() <= 0.6

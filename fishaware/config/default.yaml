@@ -162,7 +162,8 @@ planner:
   min_speed_scale: 0.2  # the slowdown never goes below this fraction
   approach_range_body_lengths: 4.0  # fish this near (BL + extent + radius) limit the closing speed; 0: off
   approach_speed_m_s: 0.2  # fastest closing speed on a fish within that range, m/s
-  blind_speed_m_s: 0.25  # with fish tracked: fastest sideways/backward (unseen) speed, m/s
+  blind_speed_m_s: 0.25  # in a school: fastest sideways/backward/vertical (unseen) speed, m/s
+  blind_memory_s: 10.0  # the blind-side limit holds this long after the last fish tracked, s
   back_away_speed_m_s: 0.3  # speed of the back-away fallback, m/s
   max_scp_iterations: 1  # QP solves per tick (1: real-time iteration, the plan converges across ticks)
   scp_tolerance_m: 0.005  # SCP stops when the plan moves less than this

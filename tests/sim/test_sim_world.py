@@ -46,3 +46,26 @@ def test_school_swims_at_the_station_keeping_vehicle():
     )
     assert m["time_below_standoff_fraction"] > 0.3
     assert m["fish_within_standoff_mean"] > 1.0
+
+
+def test_settle_lets_the_school_part_around_the_vehicle_before_t0():
+    """Spawned uniformly, 1,000 fish start inside a station-keeping vehicle's hard minimum
+    (1 BL, hull to body); after ``settle_s`` around the stationary vehicle none is, t is 0 and
+    no startle is counted (the vehicle never moved)."""
+    from sim_tests.objects import body_distance
+
+    base = load_scenario("station_keeping")
+    base = dataclasses.replace(base, school=dataclasses.replace(base.school, n_fish=1000))
+
+    def closest_bl(settle_s: float) -> tuple[float, World]:
+        w = World(dataclasses.replace(base, settle_s=settle_s), 0)
+        s = w.school
+        d, _ = body_distance(w.vehicle_shape(), s.centre_m, s.direction, s.body_length_m, 5.0)
+        return float(np.min(d / s.body_length_m)), w
+
+    raw, _ = closest_bl(0.0)
+    settled, w = closest_bl(20.0)
+    print(f"closest fish at t=0: {raw:.2f} BL spawned, {settled:.2f} BL after 20 s settling")
+    assert raw < 1.0
+    assert settled > 1.5
+    assert w.t_s == 0.0 and w.school.startle_events == 0 and not w.school.event_log
