@@ -3,8 +3,9 @@
 A plan that OSQP did not solve, that arrived over the time budget, or that would cross a fish's
 hard minimum is never sent. Instead: if the vehicle is inside the hard minimum of some fish
 now, it backs away from the nearest such fish (nearest relative to its hard minimum) at
-``back_away_speed_m_s``, with the components that would push it past the depth limits or the
-net keep-out removed; otherwise it holds (zero velocity, zero yaw rate).
+``back_away_speed_m_s``, slowed so that it closes on no other fish within the approach range
+faster than ``approach_speed_m_s``, with the components that would push it past the depth
+limits or the net keep-out removed; otherwise it holds (zero velocity, zero yaw rate).
 """
 
 from __future__ import annotations
@@ -53,6 +54,19 @@ def safe_command(
         speed = float(np.linalg.norm(v))
         away = -v / speed if speed > 1e-6 else np.array([0.0, 0.0, -1.0])
     vel = cfg.back_away_speed_m_s * away
+    if cfg.approach_range_body_lengths > 0:
+        # Backing away from one fish must not rush another: within the approach range the
+        # closing speed on every other fish stays under approach_speed (slower, or a hold).
+        bl = fish.body_length_m
+        d_appr = (cfg.approach_range_body_lengths + cfg.fish_extent_body_lengths) * bl + r_vehicle_m
+        others = (dist < d_appr) & (np.arange(len(dist)) != i) & (dist > 1e-6)
+        if np.any(others):
+            toward = -(rel[others] / dist[others, None]) @ away  # closing per unit speed
+            fast = toward * cfg.back_away_speed_m_s > cfg.approach_speed_m_s
+            if np.any(fast):
+                vel *= float(
+                    np.min(cfg.approach_speed_m_s / (toward[fast] * cfg.back_away_speed_m_s))
+                )
     if (p[2] <= cfg.min_depth_m and vel[2] < 0) or (p[2] >= cfg.max_depth_m and vel[2] > 0):
         vel[2] = 0.0
     c = np.asarray(cfg.pen_centre_m)

@@ -68,7 +68,17 @@ def test_fish_swimming_at_vehicle_never_planned_through(seed):
         if res.command.reason == "back_away":
             i = int(np.argmin(np.where(dist < d_hard, dist / d_hard, np.inf)))
             away = (p - f0[i]) / dist[i]
-            assert res.command.velocity_m_s @ away > 0.9 * CFG.back_away_speed_m_s
+            v = res.command.velocity_m_s
+            # straight away from that fish, at back_away_speed unless that would rush another
+            # fish in approach range faster than approach_speed (then slower)
+            np.testing.assert_allclose(v / np.linalg.norm(v), away, atol=1e-9)
+            assert np.linalg.norm(v) <= CFG.back_away_speed_m_s + 1e-9
+            r_appr = (CFG.approach_range_body_lengths + CFG.fish_extent_body_lengths) * bl
+            near = (dist < r_appr + planner.r_vehicle_m) & (np.arange(len(dist)) != i)
+            closing = -((p - f0[near]) / dist[near, None]) @ v
+            assert np.all(closing <= CFG.approach_speed_m_s + 1e-9)
+            if not np.any(closing >= CFG.approach_speed_m_s - 1e-9):
+                assert np.linalg.norm(v) > CFG.back_away_speed_m_s - 1e-9
         else:
             assert np.all(dist >= d_hard - 1e-9)
             np.testing.assert_array_equal(res.command.velocity_m_s, 0.0)
