@@ -61,6 +61,13 @@ class PlannerConfig:
         "for salmon): added to both the standoff and the hard minimum, so they hold for the "
         "whole fish, as the simulator measures clearance",
     )
+    standoff_no_worse_than_hold: bool = spec(
+        True,
+        doc="a fish whose forecast comes inside its soft standoff of the vehicle holding still "
+        "gets that hold distance as its soft target instead (never below the hard minimum): "
+        "the plan never does worse than stopping, and is not asked to flee every fish a school "
+        "brings in (false: the standoff itself, as in the reference NLP)",
+    )
     max_sigma_m: float = spec(
         0.3,
         0.0,
@@ -133,6 +140,12 @@ class PlannerConfig:
     osqp_eps_rel: float = spec(3e-4, 1e-10, 1e-1, "OSQP relative tolerance")
     osqp_max_iter: int = spec(4000, 10, 1000000, "OSQP iteration limit")
     osqp_polish: bool = spec(True, doc="OSQP solution polishing (exact active set)")
+    accept_inaccurate: bool = spec(
+        True,
+        doc="use an OSQP 'solved inaccurate' answer (tolerances met only loosely at the "
+        "iteration or time limit): its controls are re-integrated through the exact model and "
+        "the path is checked against every hard bound as any plan is",
+    )
 
     def __post_init__(self) -> None:
         if self.hard_min_body_lengths > self.standoff_body_lengths:

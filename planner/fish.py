@@ -136,40 +136,56 @@ def speed_scale(
     return float(np.clip(1.0 - worst, cfg.min_speed_scale, 1.0))
 
 
+def braking_path(
+    p0_m: FloatArray, velocity0_m_s: FloatArray, stage_s: FloatArray, cfg: PlannerConfig
+) -> FloatArray:
+    """(H, 3) positions of the vehicle braking to a stop at 90 % of its acceleration limits.
+
+    Horizontal and vertical velocity brake separately at 90 % of their limits: the plan every
+    speed-cap ramp, approach and blind-side row allows (each follows the same braking), so any
+    bound it meets is feasible.
+    """
+    t = np.asarray(stage_s, dtype=np.float64)[:, None]
+    v0 = np.asarray(velocity0_m_s, dtype=np.float64)
+    out = np.repeat(np.asarray(p0_m, dtype=np.float64)[None], len(t), axis=0)
+    for axes, a_max in (
+        (slice(0, 2), cfg.max_accel_horizontal_m_s2),
+        (slice(2, 3), cfg.max_accel_vertical_m_s2),
+    ):
+        v = v0[axes]
+        speed = float(np.linalg.norm(v))
+        if speed < 1e-9:
+            continue
+        a = 0.9 * a_max
+        tt = np.minimum(t, speed / a)
+        out[:, axes] += (v / speed)[None] * (speed * tt - 0.5 * a * tt**2)
+    return out
+
+
 def hard_bounds(
     normals: FloatArray,
     fish_m: FloatArray,
     d_hard_m: FloatArray,
-    p0_m: FloatArray,
-    velocity0_m_s: FloatArray,
-    stage_s: FloatArray,
-    speed_cap_m_s: FloatArray,
-    vertical_cap_m_s: FloatArray,
+    braking_m: FloatArray,
     cfg: PlannerConfig,
+    stage_s: FloatArray,
 ) -> tuple[FloatArray, int]:
     """(k, H) hard minima per fish and stage as the QP enforces them, and how many were relaxed.
 
     ``d_hard`` up to ``hard_horizon_s`` ahead, none (0) after. Where a fish's forecast comes
-    closer than the vehicle can get away from it by stage k (moving along ``n`` from its
-    velocity now at 90 % of the smallest acceleration limit, up to the stage's speed caps),
-    the bound is that best escape less 1 cm: a fish already inside its hard minimum, or one
-    swimming in faster than the vehicle can leave, gets the plan that opens the distance
-    fastest instead of an infeasible QP (and a hold).
+    closer to the braking path (``braking_path``: the vehicle stopping as fast as its limits
+    allow) than its hard minimum, no plan may be guaranteed to keep it, and the bound at that
+    stage is what braking keeps (less 1 cm): every fish's bound then holds on one plan, so the
+    QP is feasible, and the slack on the soft rows still pays the plan to open the distance
+    as fast as it can (instead of an infeasible QP and a hold).
     """
-    k = fish_m.shape[0]
     t = np.asarray(stage_s, dtype=np.float64)
     D = np.where(t[None, :] <= cfg.hard_horizon_s + 1e-9, np.asarray(d_hard_m)[:, None], 0.0)
-    if k == 0:
+    if fish_m.shape[0] == 0:
         return D, 0
-    a = 0.9 * min(cfg.max_accel_horizontal_m_s2, cfg.max_accel_vertical_m_s2)
-    vcap = np.minimum(np.asarray(speed_cap_m_s) * 0.92, np.asarray(vertical_cap_m_s))  # (H,)
-    vn0 = normals @ np.asarray(velocity0_m_s, dtype=np.float64)  # (k, H)
-    t1 = np.clip((vcap[None, :] - vn0) / a, 0.0, t[None, :])
-    esc = vn0 * t1 + 0.5 * a * t1**2 + np.maximum(vcap[None, :], vn0) * (t[None, :] - t1)
-    now_gap = np.einsum("ikj,ikj->ik", normals, np.asarray(p0_m)[None, None, :] - fish_m)
-    reach = now_gap + esc - 0.01
-    relaxed = (reach < D) & (D > 0)
-    return np.where(relaxed, np.maximum(reach, 0.0), D), int(np.count_nonzero(relaxed))
+    braked = np.einsum("ikj,ikj->ik", normals, braking_m[None] - fish_m) - 0.01
+    relaxed = (braked < D) & (D > 0)
+    return np.where(relaxed, np.maximum(braked, 0.0), D), int(np.count_nonzero(relaxed))
 
 
 def approach_bounds(

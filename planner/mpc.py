@@ -11,6 +11,7 @@ replaced by ``planner.fallback.safe_command``; the result always says which stat
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from enum import Enum
@@ -25,6 +26,7 @@ from planner.detour import shape_reference
 from planner.fallback import safe_command
 from planner.fish import (
     approach_bounds,
+    braking_path,
     check_forecast,
     hard_bounds,
     select_fish,
@@ -194,6 +196,9 @@ class Planner:
         )
         F = fish.position_m[sel]
         ds, dh = d_soft[sel], d_hard[sel]
+        if cfg.standoff_no_worse_than_hold and len(sel):
+            hold = np.linalg.norm(fish.position_m[sel] - x0[None, None, :3], axis=2)
+            ds = np.minimum(ds, np.maximum(hold, dh[:, None]))
         travel = travel_directions(reference, x0[:3])
         p_ref = shape_reference(reference.position_m, travel, x0[:3], F, ds)
         theta = pack_theta(self._u_prev, p_ref, yaw_ref, reference.velocity_m_s)
@@ -215,6 +220,7 @@ class Planner:
             brake_v = 0.9 * cfg.max_accel_vertical_m_s2 * t_k
             cap_v = np.minimum(cap_v, np.maximum(cfg.blind_speed_m_s, abs(float(x0[6])) - brake_v))
         self.last_problem = MPCProblem(x0, theta, F, ds, dh, cap, cap_v, cap_r, self.r_vehicle_m)
+        brake_path = braking_path(x0[:3], x0[4:7], times - now_s, cfg)
         X_lin, U_lin = self._initial_guess(times, x0)
         self.last_initial_guess = (X_lin.copy(), U_lin.copy())
         converged = False
@@ -223,10 +229,10 @@ class Planner:
         while True:
             normals = fish_normals(X_lin[:, :3], F, x0[:3], dh)
             net = net_normals(X_lin[:, :3], cfg)
-            dh_k, relaxed = hard_bounds(
-                normals, F, dh, x0[:3], x0[4:7], times - now_s, cap, cap_v, cfg
-            )
-            appr = approach_bounds(
+            dh_k, relaxed = hard_bounds(normals, F, dh, brake_path, cfg, times - now_s)
+            # a fish the vehicle cannot keep its hard minimum from comes first: escaping it
+            # may close on another fish faster than the approach speed
+            appr = None if relaxed else approach_bounds(
                 normals, X_lin[:, :3], F, fish.body_length_m[sel], x0[4:7], times - now_s, cfg,
                 self.r_vehicle_m,
             )  # fmt: skip
@@ -235,6 +241,10 @@ class Planner:
             sol = qp.solve()
             iters += 1
             admm += sol.iterations
+            if not sol.solved and cfg.accept_inaccurate and sol.status == "solved inaccurate":
+                # exact dynamics from the controls; the hard-bound check below still applies
+                X_int = self.model.rollout(x0, sol.U)
+                sol = dataclasses.replace(sol, X=X_int, solved=True)
             if not sol.solved:
                 break
             step = float(np.max(np.abs(sol.X[:, :3] - X_lin[:, :3])))
@@ -246,7 +256,15 @@ class Planner:
         path = sol.X[:, :4]
         # checked against the bounds the QP enforced: d_hard, relaxed to the best escape where
         # that is all the vehicle can do, none beyond hard_horizon_s
-        hard_all = np.repeat(d_hard[:, None], len(times), axis=1)
+        # (fish left out of the QP: the hard minimum within hard_horizon_s, or what braking
+        # keeps where less)
+        t_rel = times - now_s
+        brake_gap = np.linalg.norm(fish.position_m - brake_path[None], axis=2) - 0.01
+        hard_all = np.where(
+            t_rel[None, :] <= cfg.hard_horizon_s + 1e-9,
+            np.minimum(d_hard[:, None], np.maximum(brake_gap, 0.0)),
+            0.0,
+        )
         hard_all[sel] = dh_k
         min_bl, margin = _clearance(path, fish, hard_all, self.r_vehicle_m)
         failure = _failure(sol, time.perf_counter() - t_start, margin, cfg)
@@ -289,7 +307,9 @@ class Planner:
             sol.status,
             admm,
             soft_short,
-            f"hard minimum out of reach at {relaxed} fish-stages: best escape" if relaxed else "",
+            f"hard minimum out of reach at {relaxed} fish-stages: bound = what braking keeps"
+            if relaxed
+            else "",
         )
 
     def _initial_guess(self, times: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:

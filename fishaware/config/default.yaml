@@ -146,6 +146,7 @@ planner:
   hard_min_body_lengths: 1.0  # hard minimum in body lengths (plus vehicle radius), never planned through
   hard_horizon_s: 2.0  # the hard minimum binds this far ahead; later stages keep the soft standoff
   fish_extent_body_lengths: 0.95  # the head can be this far ahead of the tracked fin, BL
+  standoff_no_worse_than_hold: true  # fish inside the standoff of a stopped vehicle: target = the hold distance
   max_sigma_m: 0.3  # cap on the sigma term of the standoff, m
   sigma_multiplier: 1.0  # z: standoff grows by z times the position sigma
   max_fish: 50  # most fish given constraints in one solve

@@ -19,7 +19,8 @@ from sim_tests.world import World
 
 
 def _pairs(span_prior_m: float) -> tuple[int, int, int]:
-    cfg = case_scenario(CASES["school_at_vehicle"])
+    # the school as spawned, before it parts round the vehicle: ~140 fins per image
+    cfg = dataclasses.replace(case_scenario(CASES["school_at_vehicle"]), settle_s=0.0)
     calib = StereoCalibration.from_rig(cfg.rig)
     stereo = dataclasses.replace(PerceptionConfig().depth.stereo, fin_span_prior_m=span_prior_m)
     world = World(cfg, 0)

@@ -12,12 +12,14 @@ from planner.mpc import Planner
 from planner.problem import exact_cost, violations
 from planner.reference_nlp import reference_nlp
 
-# The reference NLP states the standoff problem (tracking, limits, soft standoff, hard minimum
-# over the whole horizon); the fish-aware velocity rows (approach and blind-side speed limits,
-# tests/planner/test_approach.py) are left out of both sides of the comparison.
+# The reference NLP states the standoff problem (tracking, limits, the soft standoff itself, hard
+# minimum over the whole horizon); the fish-aware velocity rows (approach and blind-side speed
+# limits, tests/planner/test_approach.py) and the hold-relative soft target are left out of both
+# sides of the comparison.
 CFG = PlannerConfig(
     time_budget_s=0.0,
     hard_horizon_s=60.0,
+    standoff_no_worse_than_hold=False,
     approach_range_body_lengths=0.0,
     blind_speed_m_s=5.0,
     max_scp_iterations=30,

@@ -91,9 +91,9 @@ def test_fish_swimming_at_vehicle_never_planned_through(seed):
 
 def test_fish_inside_the_hard_minimum_gets_the_fastest_escape_plan():
     """A fish 0.27 m from the vehicle's centre (well inside 1 BL + radius) swimming across it:
-    no plan can keep the hard minimum, so the bound at each stage is the best escape (the
-    vehicle accelerating away along the fish's normal) and the MPC plans it: the plan keeps
-    farther from it than holding still would at every stage (before, this QP was
+    no plan can keep the hard minimum, so the bound at each stage is what braking to a stop
+    keeps (here: holding still), and the soft standoff's slack makes the MPC open the distance:
+    the plan is farther from the fish than holding still by the second second (before, this QP was
     infeasible and the fallback backed away straight from the fish, into its path)."""
     cfg = CFG
     planner = Planner(cfg)
@@ -116,8 +116,10 @@ def test_fish_inside_the_hard_minimum_gets_the_fastest_escape_plan():
         f"(hard {d_hard[0]:.2f} m)"
     )
     assert res.ok and res.command.reason == "mpc"
-    assert "best escape" in res.detail
-    assert np.all(dist >= hold - 1e-3) and dist[7] > hold[7] + 0.05
+    assert "out of reach" in res.detail
+    # the hard rows ask for what braking (here: holding) keeps, less 1 cm; the soft rows' slack
+    # pays the plan to open the distance
+    assert np.all(dist >= hold - 0.011) and dist[7] > hold[7] + 0.05
 
 
 class MissionTrackerRef:
