@@ -251,6 +251,12 @@ class ClosedLoopResult:
     truth: list[tuple[float, np.ndarray, np.ndarray]]
 
 
+#: The world runs at most this far (sim s) ahead of the last message the link took in.
+RECEIVER_LAG_S = 0.25
+#: ... waiting at most this long (wall s) per step for it.
+RECEIVER_WAIT_S = 0.5
+
+
 class _WorldThread:
     """Steps autopilot + world in fixed sim steps, keeping up with the sim clock."""
 
@@ -283,6 +289,10 @@ class _WorldThread:
         self._pilot_done = False
         self._conn = autopilot.connection
         self._write = self._conn.write
+        #: the bridge's link, once connected: the world waits for its receiver (see _loop)
+        self.link: ArduSubLink | None = None
+        self.receiver_waits = 0
+        self._wait_wall = 0.0
         self.thread = threading.Thread(target=self._run, name="sim-world", daemon=True)
 
     def _run(self) -> None:
@@ -307,6 +317,8 @@ class _WorldThread:
                 < faults.autopilot_reboot_at_s + faults.reboot_duration_s
             )
             mute = _in(faults.telemetry_loss_s, t)
+            if not (mute or rebooting) and self._receiver_behind():
+                continue
             with self.lock:
                 self._faults(t)
                 # reboot: deaf and mute; telemetry loss: the downlink only (commands still land)
@@ -329,6 +341,29 @@ class _WorldThread:
                     self._next_frame_s += frame_dt
                     self._camera(t)
             self.clock.advance(dt)
+
+    def _receiver_behind(self) -> bool:
+        """Whether to wait (wall time) for the link's receiver thread before stepping.
+
+        Sim time runs up to ``rate`` times faster than wall time, so the link's 0.8 s
+        link-lost timeout is 0.1 s of wall time at rate 8: a receiver thread starved of the
+        GIL on a busy host would see the autopilot go quiet that a real one hears. While the
+        autopilot is talking, the world does not step more than ``RECEIVER_LAG_S`` of sim time
+        past the last message the link has taken in (waiting at most ``RECEIVER_WAIT_S`` of
+        wall time per step, so a dead receiver cannot freeze the sim).
+        """
+        link = self.link
+        if link is None or not math.isfinite(link.last_heard_s):
+            return False
+        if self.clock.now() - link.last_heard_s <= RECEIVER_LAG_S:
+            self._wait_wall = 0.0
+            return False
+        if self._wait_wall >= RECEIVER_WAIT_S:
+            return False
+        self.receiver_waits += 1
+        time.sleep(0.001)
+        self._wait_wall += 0.001
+        return True
 
     def _faults(self, t: float) -> None:
         f = self.cfg.faults
@@ -478,6 +513,7 @@ def run_closed_loop(
                     f"closed loop: the world thread failed: {wt.error!r}"
                 ) from wt.error
             raise
+        wt.link = link
         runtime = Runtime(
             runtime_cfg or RuntimeConfig(),
             link,
@@ -583,6 +619,7 @@ def _loop_metrics(
         "command_path": None if rt.command_path is None else rt.command_path.value,
         "fish_aware": loop.fish_aware,
         "clock_rate": loop.rate,
+        "receiver_waits": wt.receiver_waits,
         "end_armed": end[0],
         "end_mode": end[1],
     }

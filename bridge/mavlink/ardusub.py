@@ -157,6 +157,11 @@ class ArduSubLink:
         """The link's clock, s (the recording's time when replaying)."""
         return self._replay_now if self.replay else self._clock()
 
+    @property
+    def last_heard_s(self) -> float:
+        """When the autopilot was last heard, on the link's clock, s (-inf: never)."""
+        return self._last_heard
+
     def connect(self, timeout_s: float | None = None) -> None:
         """Open the URL and wait for the autopilot's first heartbeat.
 
