@@ -123,11 +123,36 @@ def row(aware: dict[str, Any], base: dict[str, Any] | None) -> str:
     )
 
 
+def idle_floor(name: str, seed: int) -> dict[str, Any]:
+    """Metrics of the case's world with the vehicle idle at its start (no controller, no link).
+
+    The time below the standoff a vehicle that does nothing gets: what the fish themselves do.
+    """
+    from sim_tests.runner import run_scenario
+
+    case = CASES[name]
+    cfg = dataclasses.replace(case_scenario(case), controller="idle")
+    return run_scenario(cfg, seed, case.budget_s).metrics
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the matrix (all cases, seeds 0-4 unless given) and print the table."""
+    """Run the matrix (all cases, seeds 0-4 unless given) and print the table.
+
+    ``--idle``: instead, the time below standoff of an idle vehicle at each case's start.
+    """
     args = sys.argv[1:] if argv is None else argv
     names = [a for a in args if a in CASES] or list(CASES)
     seeds = [int(a) for a in args if a.isdigit()] or list(range(5))
+    if "--idle" in args:
+        for name in names:
+            below = [idle_floor(name, s)["time_below_standoff_fraction"] for s in seeds]
+            per_seed = ", ".join(f"{100 * b:.1f}" for b in below)
+            print(
+                f"{name:<22} idle vehicle: below standoff {100 * sum(below) / len(below):.1f} % "
+                f"(seeds {seeds}: {per_seed})",
+                flush=True,
+            )
+        return 0
     print(header(), flush=True)
     for name in names:
         for seed in seeds:

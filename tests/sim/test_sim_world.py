@@ -69,3 +69,15 @@ def test_settle_lets_the_school_part_around_the_vehicle_before_t0():
     assert raw < 1.0
     assert settled > 1.5
     assert w.t_s == 0.0 and w.school.startle_events == 0 and not w.school.event_log
+
+
+def test_fish_come_inside_the_standoff_of_an_idle_vehicle():
+    """The SIL's time-below-standoff floor: with the vehicle idle at the net-inspection start,
+    the school itself brings fish inside 3.8 BL (their own mean preferred distance) for much
+    more than the issue's 2 % of the time, so that figure measures the fish, not a controller
+    (`python -m sim_tests.sil --idle` prints every case)."""
+    from sim_tests.sil import idle_floor
+
+    below = [idle_floor("net_inspection", s)["time_below_standoff_fraction"] for s in (1, 2)]
+    print(f"idle vehicle, net_inspection seeds 1-2: below standoff {below}")
+    assert min(below) > 0.1
