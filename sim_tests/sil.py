@@ -13,6 +13,8 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from fishaware.mission import MissionConfig
 from sim_tests.closed_loop import ClosedLoopConfig, Faults, run_closed_loop
 from sim_tests.scenario import ScenarioConfig, load_scenario
@@ -73,8 +75,9 @@ def run_case(
 ) -> dict[str, Any]:
     """Metrics of one SIL run (closed loop over MAVLink), with the case name and seed.
 
-    ``keep_trace`` adds ``trace``: the recorded path (``t_s``, ``path_m``), the stamps of the
-    commands sent (``sent_s``) and every tick's command reason (``reasons``).
+    ``keep_trace`` adds ``trace``: the recorded path (``t_s``, ``path_m``), the stamps and
+    speeds of the commands sent (``sent_s``, ``sent_speed_m_s``) and every tick's command
+    reason (``reasons``).
     """
     case = CASES[name]
     cfg = case_scenario(case)
@@ -88,6 +91,9 @@ def run_case(
             "t_s": list(res.recorder.t_s),
             "path_m": [p.tolist() for p in res.recorder.path_m],
             "sent_s": [r.now_s for r in res.ticks if r.sent is not None],
+            "sent_speed_m_s": [
+                float(np.linalg.norm(r.sent.velocity_m_s)) for r in res.ticks if r.sent is not None
+            ],
             "reasons": [(r.now_s, r.plan.command.reason) for r in res.ticks if r.plan is not None],
         }
     return m

@@ -39,14 +39,20 @@ def test_camera_blackout_slows_to_a_stop_and_recovers():
     v_before = _speed(tr["path_m"], tr["t_s"], 8.0, 10.0)
     v_ramp = _speed(tr["path_m"], tr["t_s"], 11.3, 11.6)
     v_late = _speed(tr["path_m"], tr["t_s"], 11.8, 12.2)
+    sent = np.array(tr["sent_s"])
+    speed = np.array(tr["sent_speed_m_s"])
+    ramp = speed[(sent > 11.05) & (sent < 11.5)]
+    held = speed[(sent >= 11.5) & (sent <= 12.0)]
     print(
         f"speed before {v_before:.2f} m/s, end of the command ramp {v_ramp:.2f} m/s, end of "
-        f"blackout {v_late:.2f} m/s"
+        f"blackout {v_late:.2f} m/s; commanded {np.round(ramp, 3)} then {np.round(held, 3)}"
     )
-    # The command is ramped to zero over 11.0-11.5 s; from there the vehicle's own velocity
-    # loop (0.66 s to 50 %, issue 3's measurement) slows it: measured 0.23 -> 0.21 -> 0.12 m/s.
-    assert v_late < v_ramp < 1.1 * v_before
-    assert v_late < 0.6 * v_before
+    # The runtime ramps the command to zero over 0.5 s and then holds zero; the vehicle's own
+    # velocity loop (0.66 s to 50 %, issue 3) slows it from there (it was 0.05-0.25 m/s before
+    # the blackout in different runs: the fish-aware loop slows among fish).
+    assert len(ramp) >= 3 and np.all(np.diff(ramp) < 0)
+    assert len(held) >= 4 and np.all(held < 1e-9)
+    assert v_late <= v_ramp + 0.02
 
 
 def test_telemetry_loss_stops_commanding_and_recovers():
