@@ -134,3 +134,42 @@ def test_sideways_and_backward_speed_stays_low_with_fish_about():
     print(f"sideways speed: {with_fish:.3f} m/s with a fish tracked, {without:.3f} m/s without")
     assert with_fish <= CFG.blind_speed_m_s + 2e-3
     assert without > CFG.blind_speed_m_s + 0.1
+
+
+def test_soft_target_no_worse_than_holding_still():
+    """A fish already inside the soft standoff, drifting in slowly: with the hold-relative
+    target the plan is not pushed away (stays within 5 cm of holding); with the standoff as
+    the target the slack drives it off by more than 20 cm."""
+    p = np.array([0.0, 0.0, 6.0])
+    fish_p = np.array([[1.8, 0.0, 6.0]])  # inside 3.8 BL + extent + radius (2.46 m)
+
+    def drift(cfg: PlannerConfig) -> float:
+        planner = Planner(cfg)
+        times = planner.horizon_times(0.0)
+        fish = constant_velocity_forecast(fish_p, np.zeros((1, 3)), [0.44], times, 0.0)
+        ref = MissionTracker(MissionConfig(kind="hold"), p, 0.0).reference(p, 0.0, times)
+        res = planner.solve(vehicle_state(p, np.zeros(3), 0.0, 0.0, 0.0), fish, ref, 0.0)
+        assert res.status is PlanStatus.OK
+        return float(np.max(np.linalg.norm(res.path[:, :3] - p, axis=1)))
+
+    hold = drift(CFG)
+    flee = drift(dataclasses.replace(CFG, standoff_no_worse_than_hold=False))
+    print(f"plan moves {hold:.3f} m with the hold-relative target, {flee:.3f} m without")
+    assert hold < 0.05 and flee > 0.2
+
+
+def test_hard_minimum_binds_only_the_hard_horizon():
+    """A fish forecast to swim through the vehicle's position 4 s ahead: the hard bounds the
+    QP gets are d_hard up to hard_horizon_s and 0 after it."""
+    from planner.fish import braking_path, hard_bounds
+
+    t = np.arange(1, 21) * 0.25
+    fish = np.stack([np.array([4.0 - 1.0 * tk, 0.0, 6.0]) for tk in t])[None]
+    p0 = np.array([0.0, 0.0, 6.0])
+    normals = np.broadcast_to(np.array([-1.0, 0.0, 0.0]), fish.shape).copy()
+    D, _ = hard_bounds(
+        normals, fish, np.array([1.23]), braking_path(p0, np.zeros(3), t, CFG), CFG, t
+    )
+    print(f"hard bounds {np.round(D[0], 2)}")
+    assert np.all(D[0, t > CFG.hard_horizon_s + 1e-9] == 0.0)
+    np.testing.assert_allclose(D[0, t <= CFG.hard_horizon_s], 1.23)  # the fish is >= 2 m off
