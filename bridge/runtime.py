@@ -73,6 +73,66 @@ class VelocityLoopConfig:
     gain_vertical: float = spec(1.0, 0.2, 1.0, "achieved / commanded vertical speed")
     max_setpoint_horizontal_m_s: float = spec(0.8, 0.01, 5.0, "largest setpoint sent, m/s")
     max_setpoint_vertical_m_s: float = spec(0.5, 0.01, 5.0, "largest vertical setpoint, m/s")
+    drift_time_constant_s: float = spec(
+        5.0,
+        0.0,
+        600.0,
+        "time constant of the drift (water current) estimate, s: what the measured velocity "
+        "over ground shows beyond ``gain * setpoint`` and the loop's lag; 0: no estimate",
+    )
+    max_drift_m_s: float = spec(0.3, 0.0, 2.0, "largest drift the estimate may reach, m/s")
+
+
+class DriftObserver:
+    """Estimates the drift over ground (water current) the autopilot's velocity loop leaves.
+
+    The loop model of ``VelocityLoopConfig``: ``v + tau * dv/dt = gain * u + d`` per axis, with
+    ``v`` the measured velocity over ground, ``u`` the setpoint sent and ``d`` the drift. Each
+    tick with a valid position (DVL) and a world-frame setpoint sent on the previous tick,
+    ``d`` is low-passed toward ``v + tau * dv/dt - gain * u`` with ``drift_time_constant_s``
+    and capped at ``max_drift_m_s``. Without a position or a setpoint the estimate is held.
+    """
+
+    def __init__(self, cfg: VelocityLoopConfig) -> None:
+        self.cfg = cfg
+        self.drift_m_s = np.zeros(3)
+        self._last: tuple[float, FloatArray] | None = None
+        self._tau = np.array([cfg.tau_horizontal_s, cfg.tau_horizontal_s, cfg.tau_vertical_s])
+        self._gain = np.array([cfg.gain_horizontal, cfg.gain_horizontal, cfg.gain_vertical])
+
+    def update(
+        self, now_s: float, state: VehicleState | None, sent: VelocityCommand | None
+    ) -> None:
+        """Fold in this tick's measured velocity; ``sent`` is the setpoint in force since."""
+        if state is None or not state.position_valid or not np.all(np.isfinite(state.velocity_m_s)):
+            self._last = None
+            return
+        v = np.asarray(state.velocity_m_s, dtype=np.float64)
+        last, self._last = self._last, (now_s, v)
+        T = self.cfg.drift_time_constant_s
+        if last is None or sent is None or sent.frame != Frame.WORLD_NED or T <= 0:
+            return
+        dt = now_s - last[0]
+        if dt <= 0:
+            return
+        residual = v + self._tau * (v - last[1]) / dt - self._gain * sent.velocity_m_s
+        d = self.drift_m_s + min(1.0, dt / T) * (residual - self.drift_m_s)
+        norm = float(np.linalg.norm(d))
+        if norm > self.cfg.max_drift_m_s:
+            d *= self.cfg.max_drift_m_s / norm
+        self.drift_m_s = d
+
+    def setpoint(self, cmd: VelocityCommand) -> VelocityCommand:
+        """The setpoint that holds ``cmd``'s world-frame velocity over ground, drift cancelled."""
+        c = self.cfg
+        if not c.enabled or cmd.frame != Frame.WORLD_NED:
+            return cmd
+        u = (cmd.velocity_m_s - self.drift_m_s) / self._gain
+        h = float(np.hypot(u[0], u[1]))
+        if h > c.max_setpoint_horizontal_m_s:
+            u[:2] *= c.max_setpoint_horizontal_m_s / h
+        u[2] = float(np.clip(u[2], -c.max_setpoint_vertical_m_s, c.max_setpoint_vertical_m_s))
+        return VelocityCommand(cmd.stamp_s, Frame.WORLD_NED, u, cmd.yaw_rate_rad_s, cmd.reason)
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,6 +228,7 @@ class Runtime:
         self._last_sent: VelocityCommand | None = None
         self._last_fish_record_s = -np.inf
         self._pending: list[FishObservations] = []
+        self.drift = DriftObserver(cfg.velocity_loop)
 
     # ----------------------------------------------------------------------- engage
     def engage(self, timeout_s: float = 10.0) -> CommandPath:
@@ -271,6 +332,7 @@ class Runtime:
         self.counters.ticks += 1
         raw = self.link.latest_state(max_age_s=float("inf"))
         state = None if raw is None else self._estimate(raw, now_s)
+        self.drift.update(now_s, state, self._last_sent)
         if state is not None and np.isfinite(state.attitude_stamp_s):
             # the pose is the attitude's (position and depth stream at the same rate)
             self.poses.add(state.attitude_stamp_s, state.pose)
@@ -355,8 +417,12 @@ class Runtime:
                 self._last_sent = None
             return None
         cmd = plan.command
-        if plan.ok and state is not None:
+        if plan.ok and cmd.reason == "mpc" and state is not None:
             cmd = self._compensate(cmd, plan, state)
+        elif plan.ok and cmd.reason == "yield":
+            # the creep is a velocity over ground: the setpoint cancels the estimated drift (a
+            # plain zero setpoint drifts with the current, toward fish as often as not)
+            cmd = self.drift.setpoint(cmd)
         if d.command_scale < 1.0:
             cmd = VelocityCommand(
                 now_s,

@@ -118,6 +118,29 @@ class PlannerConfig:
     blind_memory_s: float = spec(
         10.0, 0.0, 3600.0, "the blind-side limit holds this long after the last fish tracked, s"
     )
+    crowd_fish: int = spec(
+        8,
+        0,
+        10000,
+        "a school at the vehicle: when this many tracked fish are inside their soft standoff "
+        "of the vehicle now, the planner yields (every speed capped at crowd_speed_m_s, the "
+        "mission paused) until fewer than half as many are; 0: never yield",
+    )
+    crowd_speed_m_s: float = spec(
+        0.03,
+        0.0,
+        1.0,
+        "fastest speed in any direction while yielding, m/s: in a school the fish part around "
+        "a still vehicle, and every move toward one of them closes on a fish already too close",
+    )
+    crowd_time_constant_s: float = spec(
+        2.0,
+        0.1,
+        600.0,
+        "while yielding, the vehicle closes the gap to its reference over this time (capped at "
+        "crowd_speed_m_s), s",
+        lo_open=True,
+    )
     approach_speed_m_s: float = spec(
         0.2,
         0.01,

@@ -67,6 +67,16 @@ def safe_command(
                 vel *= float(
                     np.min(cfg.approach_speed_m_s / (toward[fast] * cfg.back_away_speed_m_s))
                 )
+    vel = keep_inside(p, vel, cfg, r_vehicle_m)
+    return VelocityCommand(now_s, Frame.WORLD_NED, vel, 0.0, "back_away"), i
+
+
+def keep_inside(
+    position_m: FloatArray, velocity_m_s: FloatArray, cfg: PlannerConfig, r_vehicle_m: float
+) -> FloatArray:
+    """``velocity_m_s`` without the components that push past a depth limit or the net keep-out."""
+    p = np.asarray(position_m, dtype=float)
+    vel = np.array(velocity_m_s, dtype=float)
     if (p[2] <= cfg.min_depth_m and vel[2] < 0) or (p[2] >= cfg.max_depth_m and vel[2] > 0):
         vel[2] = 0.0
     c = np.asarray(cfg.pen_centre_m)
@@ -78,4 +88,4 @@ def safe_command(
         outward = float(vel[:2] @ n)
         if outward > 0:
             vel[:2] -= outward * n
-    return VelocityCommand(now_s, Frame.WORLD_NED, vel, 0.0, "back_away"), i
+    return vel

@@ -22,12 +22,14 @@ from fishaware.frames import FloatArray, Frame
 from fishaware.rig import VehicleBodyConfig
 from fishaware.types import FishForecast, IntArray, MissionReference, VehicleState, VelocityCommand
 from planner.config import PlannerConfig
+from planner.crowd import yield_velocity
 from planner.detour import shape_reference
 from planner.fallback import safe_command
 from planner.fish import (
     approach_bounds,
     braking_path,
     check_forecast,
+    fish_positions_now,
     hard_bounds,
     select_fish,
     speed_scale,
@@ -60,7 +62,8 @@ class PlanResult:
     Attributes:
         status: PlanStatus.
         command: the velocity command to send (world NED velocity + yaw rate); its ``reason``
-            is "mpc", "hold" or "back_away".
+            is "mpc", "yield" (the MPC's plan while yielding to a school at the vehicle:
+            ``PlannerConfig.crowd_fish``), "hold" or "back_away".
         solve_time_s: wall time of the whole solve, s.
         times_s: (H,) stage times, s.
         path: (H, 4) planned ``north, east, down, yaw`` at ``times_s`` (m, rad); for a fallback
@@ -131,6 +134,8 @@ class Planner:
         self._prev: tuple[FloatArray, FloatArray, FloatArray] | None = None  # times, X, U
         self._u_prev = np.zeros(NU)
         self._last_fish_s = -np.inf  # when a fish was last in the forecast (blind-side limit)
+        self._crowd = False  # yielding to a school at the vehicle (crowd_fish)
+        self._crowd_now_s = float("nan")  # the tick the crowd decision was made for
         self.last_problem: MPCProblem | None = None
         self.last_initial_guess: tuple[FloatArray, FloatArray] | None = None
         self.reach_speed_m_s = float(
@@ -146,6 +151,8 @@ class Planner:
         """Forget the previous plan (after a mode change or a long pause)."""
         self._prev = None
         self._u_prev = np.zeros(NU)
+        self._crowd = False
+        self._crowd_now_s = float("nan")
 
     def qp_for(self, n_fish: int) -> MPCQP:
         """The QP with the smallest slot bucket that holds ``n_fish`` fish (built on first use)."""
@@ -158,9 +165,42 @@ class Planner:
         """The fish-aware slowdown to pass to ``MissionTracker.reference`` (1.0 on bad data)."""
         if check_forecast(fish, fish.times_s) is not None or not _state_ok(state):
             return 1.0
+        if self.crowded(state.position_m, fish, now_s):
+            return 0.0  # yielding: the mission waits
         return speed_scale(
             state.position_m, state.velocity_m_s, fish, now_s, self.cfg, self.r_vehicle_m
         )
+
+    def crowded(
+        self,
+        position_m: FloatArray,
+        fish: FishForecast,
+        now_s: float,
+        d_soft_m: FloatArray | None = None,
+    ) -> bool:
+        """Whether the planner yields to a school at the vehicle this tick (``crowd_fish``).
+
+        Counts the fish whose first forecast stage is inside its soft standoff of the vehicle:
+        yielding starts at ``crowd_fish`` of them and ends below half that (hysteresis). Decided
+        once per ``now_s`` (``speed_scale`` and ``solve`` of one tick agree).
+        """
+        cfg = self.cfg
+        if now_s == self._crowd_now_s:
+            return self._crowd
+        inside = 0
+        if cfg.crowd_fish > 0 and len(fish):
+            if d_soft_m is None:
+                d_soft_m = standoff_m(fish, cfg, self.r_vehicle_m)[0]
+            dist = np.linalg.norm(fish.position_m[:, 0] - np.asarray(position_m), axis=1)
+            inside = int(np.count_nonzero(dist < d_soft_m[:, 0]))
+        if cfg.crowd_fish <= 0:
+            self._crowd = False
+        elif self._crowd:
+            self._crowd = 2 * inside >= cfg.crowd_fish
+        else:
+            self._crowd = inside >= cfg.crowd_fish
+        self._crowd_now_s = now_s
+        return self._crowd
 
     def solve(
         self,
@@ -189,6 +229,8 @@ class Planner:
         scale = speed_scale(
             state.position_m, state.velocity_m_s, fish, now_s, cfg, self.r_vehicle_m
         )
+        if self.crowded(state.position_m, fish, now_s, d_soft):
+            return self._yield(state, fish, reference, d_soft, d_hard, times, now_s, t_start)
         sel, _ = select_fish(fish, state.position_m, now_s, d_soft, self.reach_speed_m_s, cfg)
         qp = self.qp_for(len(sel))
         yaw_ref = reference.yaw_rad + 2 * np.pi * np.round(
@@ -203,7 +245,7 @@ class Planner:
         p_ref = shape_reference(reference.position_m, travel, x0[:3], F, ds)
         theta = pack_theta(self._u_prev, p_ref, yaw_ref, reference.velocity_m_s)
         q_track = self.model.q(theta)
-        cap, cap_v, cap_r = stage_limits(cfg, x0, scale)
+        v_limit = None
         blind = None
         if len(fish):
             self._last_fish_s = now_s
@@ -217,8 +259,8 @@ class Planner:
             brake = 0.9 * cfg.max_accel_horizontal_m_s2 * t_k
             bound = np.maximum(cfg.blind_speed_m_s, max(v_side, v_back) - brake)
             blind = (float(x0[3]), bound)
-            brake_v = 0.9 * cfg.max_accel_vertical_m_s2 * t_k
-            cap_v = np.minimum(cap_v, np.maximum(cfg.blind_speed_m_s, abs(float(x0[6])) - brake_v))
+            v_limit = cfg.blind_speed_m_s
+        cap, cap_v, cap_r = stage_limits(cfg, x0, scale, v_limit)
         self.last_problem = MPCProblem(x0, theta, F, ds, dh, cap, cap_v, cap_r, self.r_vehicle_m)
         brake_path = braking_path(x0[:3], x0[4:7], times - now_s, cfg)
         X_lin, U_lin = self._initial_guess(times, x0)
@@ -288,7 +330,11 @@ class Planner:
         self._prev = (times, sol.X.copy(), sol.U.copy())
         self._u_prev = sol.U[0].copy()
         cmd = VelocityCommand(
-            now_s, Frame.WORLD_NED, sol.X[0, 4:7].copy(), float(sol.X[0, 7]), "mpc"
+            now_s,
+            Frame.WORLD_NED,
+            sol.X[0, 4:7].copy(),
+            float(sol.X[0, 7]),
+            "mpc",
         )
         return PlanResult(
             PlanStatus.OK,
@@ -328,6 +374,66 @@ class Planner:
                 return X, U
         U = np.zeros((H, NU))
         return self.model.rollout(x0, U), U
+
+    def _yield(
+        self,
+        state: VehicleState,
+        fish: FishForecast,
+        reference: MissionReference,
+        d_soft: FloatArray,
+        d_hard: FloatArray,
+        times: FloatArray,
+        now_s: float,
+        t_start: float,
+    ) -> PlanResult:
+        """The yield command (``planner.crowd``), checked like any plan, or the fallback."""
+        cfg = self.cfg
+        p0, v0 = state.position_m, state.velocity_m_s
+        f_now = fish_positions_now(fish, now_s)
+        v = yield_velocity(
+            p0, reference.position_m[0], f_now, d_soft[:, 0], d_hard, cfg, self.r_vehicle_m
+        )
+        # the motion it gives: from the current velocity to v at 90 % of the limits
+        t_rel = times - now_s
+        p = braking_path(p0, v0 - v, t_rel, cfg) + t_rel[:, None] * v[None]
+        path = np.concatenate([p, np.full((len(times), 1), state.yaw_rad)], axis=1)
+        brake_gap = np.linalg.norm(fish.position_m - braking_path(p0, v0, t_rel, cfg)[None], axis=2)
+        hard = np.where(
+            t_rel[None, :] <= cfg.hard_horizon_s + 1e-9,
+            np.minimum(d_hard[:, None], np.maximum(brake_gap - 0.01, 0.0)),
+            0.0,
+        )
+        min_bl, margin = _clearance(path, fish, hard, self.r_vehicle_m)
+        inside = np.linalg.norm(fish.position_m[:, 0] - p0, axis=1) < d_soft[:, 0]
+        detail = f"yielding: {int(np.count_nonzero(inside))} fish inside their standoff"
+        if margin < -cfg.verify_tolerance_m:
+            # a forecast comes closer to the creep than braking keeps: stop where braking
+            # stops instead (meets every bound it relaxed to, by construction)
+            v = np.zeros(3)
+            p = braking_path(p0, v0, t_rel, cfg)
+            path[:, :3] = p
+            min_bl, margin = _clearance(path, fish, hard, self.r_vehicle_m)
+            detail += "; stopping (the creep would cross a hard minimum)"
+        self._prev = None  # the MPC restarts from a rollout when the school has passed
+        self._u_prev = np.zeros(NU)
+        vel = (
+            np.diff(np.concatenate([p0[None], p]), axis=0)
+            / np.diff(np.concatenate([[0.0], t_rel]))[:, None]
+        )
+        return PlanResult(
+            PlanStatus.OK,
+            VelocityCommand(now_s, Frame.WORLD_NED, v, 0.0, "yield"),
+            time.perf_counter() - t_start,
+            times,
+            path,
+            vel,
+            np.zeros((len(times), NU)),
+            min_bl,
+            margin,
+            fish.track_id[inside].copy(),
+            0.0,
+            detail=detail,
+        )
 
     def _fallback(
         self,

@@ -45,13 +45,14 @@ class MPCProblem:
 
 
 def stage_limits(
-    cfg: PlannerConfig, x0: FloatArray, speed_scale: float
+    cfg: PlannerConfig, x0: FloatArray, speed_scale: float, vertical_m_s: float | None = None
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Per-stage horizontal speed, vertical speed and yaw-rate limits (each (H,)).
 
-    The configured limits (horizontal times the slowdown), widened where the vehicle is faster
-    now to a ramp it can follow braking at 90 % of its acceleration limit: a sudden slowdown or
-    a disturbance then gives a plan that brakes, not an infeasible QP.
+    The configured limits (horizontal times the slowdown; vertical ``vertical_m_s`` where given
+    and lower), widened where the vehicle is faster now to a ramp it can follow braking at 90 %
+    of its acceleration limit: a sudden slowdown or a disturbance then gives a plan that brakes,
+    not an infeasible QP.
     """
     k = np.arange(1, cfg.horizon_steps + 1, dtype=np.float64)
     brake_h = 0.9 * cfg.max_accel_horizontal_m_s2 * cfg.dt_s * k
@@ -62,7 +63,8 @@ def stage_limits(
     horizontal = np.maximum(
         cfg.max_speed_horizontal_m_s * speed_scale, (v_h - brake_h) / OCTAGON_FACTOR
     )
-    vertical = np.maximum(cfg.max_speed_vertical_m_s, abs(float(x0[6])) - brake_v)
+    v_lim = cfg.max_speed_vertical_m_s if vertical_m_s is None else vertical_m_s
+    vertical = np.maximum(min(cfg.max_speed_vertical_m_s, v_lim), abs(float(x0[6])) - brake_v)
     yaw_rate = np.maximum(np.deg2rad(cfg.max_yaw_rate_deg_s), abs(float(x0[7])) - brake_r)
     return horizontal, vertical, yaw_rate
 

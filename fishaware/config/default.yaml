@@ -165,6 +165,9 @@ planner:
   approach_speed_m_s: 0.2  # fastest closing speed on a fish within that range, m/s
   blind_speed_m_s: 0.25  # in a school: fastest sideways/backward/vertical (unseen) speed, m/s
   blind_memory_s: 10.0  # the blind-side limit holds this long after the last fish tracked, s
+  crowd_fish: 8  # yield when this many tracked fish are inside their standoff (0: never)
+  crowd_speed_m_s: 0.03  # fastest speed while yielding, any direction, m/s
+  crowd_time_constant_s: 2.0  # while yielding, close the gap to the reference over this, s
   back_away_speed_m_s: 0.3  # speed of the back-away fallback, m/s
   max_scp_iterations: 1  # QP solves per tick (1: real-time iteration, the plan converges across ticks)
   scp_tolerance_m: 0.005  # SCP stops when the plan moves less than this
@@ -298,3 +301,5 @@ runtime:
     gain_vertical: 1.0
     max_setpoint_horizontal_m_s: 0.8
     max_setpoint_vertical_m_s: 0.5
+    drift_time_constant_s: 5.0  # drift (current) estimate time constant, s (0: none)
+    max_drift_m_s: 0.3  # largest drift the estimate may reach, m/s

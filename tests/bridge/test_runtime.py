@@ -203,3 +203,56 @@ def test_dead_reckoning_without_position_estimate_still_avoids_fish():
     clearance_bl = (d.min() - VehicleBodyConfig().hull_radius_m) / 0.44
     print(f"dead reckoning: min clearance {clearance_bl:.2f} BL")
     assert clearance_bl >= 1.0
+
+
+def _drift_run(observe: bool, current=(0.06, -0.04, 0.0), seconds=40.0):
+    """A SimVehicle in a current, sent zero-velocity yield setpoints at 10 Hz for ``seconds``;
+    with ``observe`` they go through the DriftObserver. Its path and the final estimate."""
+    from bridge.runtime import DriftObserver, VelocityLoopConfig
+
+    link = MemoryLink()
+    obs = DriftObserver(VelocityLoopConfig())
+    sent = None
+    path = []
+    for _ in range(int(seconds * 10)):
+        state = link.latest_state(np.inf)
+        obs.update(link.now, state, sent)
+        cmd = VelocityCommand(link.now, Frame.WORLD_NED, np.zeros(3), 0.0, "yield")
+        sent = obs.setpoint(cmd) if observe else cmd
+        link.cmd = sent
+        for _step in range(5):
+            link.vehicle.step(0.02, sent.in_body(link.vehicle.yaw_rad).velocity_m_s, 0.0, current)
+        link.now += 0.1
+        path.append(link.vehicle.position_m.copy())
+    return np.array(path), obs.drift_m_s
+
+
+def test_drift_observer_holds_a_yielding_vehicle_against_the_current():
+    # the sim's loop differs from the runtime's model (sway lags 0.9 s, gain 0.8 vs 0.85)
+    path, drift = _drift_run(observe=True)
+    np.testing.assert_allclose(drift, [0.06, -0.04, 0.0], atol=0.01)
+    moved_last_20_s = float(np.linalg.norm(path[-1] - path[-200]))
+    assert moved_last_20_s < 0.1  # < 5 mm/s over ground once the estimate has settled
+    plain, _ = _drift_run(observe=False)
+    drifted = float(np.linalg.norm(plain[-1] - plain[-200]))
+    assert drifted > 1.3  # a plain zero setpoint drifts with the 0.072 m/s current
+    print(f"last 20 s: moved {moved_last_20_s:.3f} m with the estimate, {drifted:.2f} m without")
+
+
+def test_drift_observer_holds_without_a_position_and_caps_the_estimate():
+    from bridge.runtime import DriftObserver, VelocityLoopConfig
+
+    obs = DriftObserver(VelocityLoopConfig(max_drift_m_s=0.1))
+    link = MemoryLink()
+    link.vehicle.step(0.02, np.zeros(3), 0.0, np.array([1.0, 0.0, 0.0]))
+    zero = VelocityCommand(0.0, Frame.WORLD_NED, np.zeros(3), 0.0, "yield")
+    for k in range(50):
+        link.now = 0.1 * k
+        obs.update(link.now, link.latest_state(np.inf), zero)
+    assert np.isclose(np.linalg.norm(obs.drift_m_s), 0.1)  # a 1 m/s "current" is capped
+    held = obs.drift_m_s.copy()
+    link.position_valid = False
+    for k in range(50, 60):
+        link.now = 0.1 * k
+        obs.update(link.now, link.latest_state(np.inf), zero)
+    np.testing.assert_array_equal(obs.drift_m_s, held)
