@@ -31,12 +31,16 @@ class SilCase:
     overrides: dict[str, Any]
 
 
+#: Budget of the 18 s station holds: the hold, the ~4 s from start to the first command
+#: (connect, arm, GUIDED, first telemetry), and 3 s to spare.
+STATION_BUDGET_S = 25.0
+
 CASES: dict[str, SilCase] = {
     "net_inspection": SilCase("net_inspection", "net_inspection", 45.0, {"end_deg": -10.0}, {}),
     "station_keeping_dense": SilCase(
         "station_keeping_dense",
         "station_keeping",
-        20.0,
+        STATION_BUDGET_S,
         {"duration_s": 18.0},
         {"school": {"n_fish": 1000}},
     ),
@@ -48,7 +52,7 @@ CASES: dict[str, SilCase] = {
         {},
     ),
     "school_at_vehicle": SilCase(
-        "school_at_vehicle", "school_at_vehicle", 20.0, {"duration_s": 18.0}, {}
+        "school_at_vehicle", "school_at_vehicle", STATION_BUDGET_S, {"duration_s": 18.0}, {}
     ),
     "turbid": SilCase("turbid", "turbid", 45.0, {"end_deg": -10.0}, {}),
 }
