@@ -135,7 +135,7 @@ class McapRecorder:
     def close(self) -> None:
         """Finish the file (writes the index); safe to call twice."""
         if not self._fh.closed:
-            self._writer.finish()
+            self._writer.finish()  # type: ignore[no-untyped-call]  # mcap-ros2 has no annotations
             self._fh.close()
 
     def __enter__(self) -> McapRecorder:

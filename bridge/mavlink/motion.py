@@ -8,6 +8,7 @@ estimate (LOCAL_POSITION_NED); heave (depth rate) and yaw rate are always measur
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -77,7 +78,7 @@ def step_response(
     speed: float,
     duration_s: float,
     rate_hz: float = 10.0,
-    clock: type[time.monotonic] | None = None,
+    clock: Callable[[], float] | None = None,
 ) -> MotionResult:
     """Command ``speed`` on ``axis`` for ``duration_s`` at ``rate_hz``, then stop; measure.
 

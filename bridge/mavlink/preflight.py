@@ -18,7 +18,7 @@ from bridge.mavlink.ardusub import TELEMETRY_IDS, ArduSubLink
 from bridge.mavlink.config import MavlinkConfig
 from bridge.mavlink.convert import decode_flight_sw_version
 from bridge.mavlink.link import CommandPath, LinkError
-from bridge.mavlink.motion import MotionResult, step_response
+from bridge.mavlink.motion import Axis, MotionResult, step_response
 from fishaware.config import ConfigError, load
 
 FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "FS_PILOT_INPUT", "FS_PILOT_TIMEOUT")
@@ -145,7 +145,7 @@ def _motion_test(link: ArduSubLink, speed_m_s: float, duration_s: float) -> bool
     start_mode = link.telemetry.mode
     try:
         path = link.engage()
-        axes = ("surge", "heave") if path == CommandPath.GUIDED else ("heave",)
+        axes: tuple[Axis, ...] = ("surge", "heave") if path == CommandPath.GUIDED else ("heave",)
         for axis in axes:
             results.append(step_response(link, axis, speed_m_s, duration_s))
             time.sleep(0.5)

@@ -78,15 +78,13 @@ class TelemetryState:
             )
             self.heartbeat_s = stamp_s
         elif kind == "ATTITUDE":
-            vals = (msg.roll, msg.pitch, msg.yaw, msg.yawspeed)
-            if not all(math.isfinite(v) for v in vals):
+            if not all(math.isfinite(v) for v in (msg.roll, msg.pitch, msg.yaw, msg.yawspeed)):
                 return False
             self.rpy_rad = (msg.roll, msg.pitch, msg.yaw)
             self.yaw_rate_rad_s = msg.yawspeed
             self.attitude_s = stamp_s
         elif kind == "LOCAL_POSITION_NED":
-            vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-            if not all(math.isfinite(v) for v in vals):
+            if not all(math.isfinite(v) for v in (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)):
                 return False
             self.position_ned_m = (msg.x, msg.y)
             self.velocity_ned_m_s = (msg.vx, msg.vy, msg.vz)
