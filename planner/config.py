@@ -118,6 +118,14 @@ class PlannerConfig:
     blind_memory_s: float = spec(
         10.0, 0.0, 3600.0, "the blind-side limit holds this long after the last fish tracked, s"
     )
+    school_speed_m_s: float = spec(
+        0.4,
+        0.01,
+        5.0,
+        "in a school (fish tracked within blind_memory_s), the fastest horizontal speed, m/s: a "
+        "fish just outside the 72 deg camera's view is closed on at v cos(36 deg), and fish "
+        "startle at an object closing faster than ~0.35 m/s; at or above the speed limit: off",
+    )
     crowd_fish: int = spec(
         8,
         0,

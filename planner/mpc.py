@@ -229,8 +229,15 @@ class Planner:
         scale = speed_scale(
             state.position_m, state.velocity_m_s, fish, now_s, cfg, self.r_vehicle_m
         )
+        if len(fish):
+            self._last_fish_s = now_s
+        in_school = now_s - self._last_fish_s <= cfg.blind_memory_s
         if self.crowded(state.position_m, fish, now_s, d_soft):
             return self._yield(state, fish, reference, d_soft, d_hard, times, now_s, t_start)
+        if in_school:
+            # fish just outside the camera's view are closed on at v cos(half FOV): keep that
+            # under what startles them
+            scale = min(scale, cfg.school_speed_m_s / cfg.max_speed_horizontal_m_s)
         sel, _ = select_fish(fish, state.position_m, now_s, d_soft, self.reach_speed_m_s, cfg)
         qp = self.qp_for(len(sel))
         yaw_ref = reference.yaw_rad + 2 * np.pi * np.round(
@@ -247,9 +254,6 @@ class Planner:
         q_track = self.model.q(theta)
         v_limit = None
         blind = None
-        if len(fish):
-            self._last_fish_s = now_s
-        in_school = now_s - self._last_fish_s <= cfg.blind_memory_s
         if in_school and cfg.blind_speed_m_s < cfg.max_speed_horizontal_m_s:
             # in a school, sideways, backward and vertical (unseen) speed stays low; faster
             # now, the bound follows braking at 90 % of the acceleration limits (QP feasible)

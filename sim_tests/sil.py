@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from fishaware.mission import MissionConfig
+from planner.config import PlannerConfig
 from sim_tests.closed_loop import ClosedLoopConfig, Faults, run_closed_loop
 from sim_tests.scenario import ScenarioConfig, load_scenario
 
@@ -29,6 +30,7 @@ class SilCase:
     budget_s: float
     mission: dict[str, Any]
     overrides: dict[str, Any]
+    planner: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 #: Budget of the 18 s station holds: the hold, the ~4 s from start to the first command
@@ -55,6 +57,18 @@ CASES: dict[str, SilCase] = {
         "school_at_vehicle", "school_at_vehicle", STATION_BUDGET_S, {"duration_s": 18.0}, {}
     ),
     "turbid": SilCase("turbid", "turbid", 45.0, {"end_deg": -10.0}, {}),
+    # An operator in a hurry: the transit at 0.8 m/s (planner limit 1 m/s, both loops), fast
+    # enough that a fish-unaware vehicle closes on fish faster than the 0.35 m/s that startles
+    # them; the startle comparison the issue asks for is only measurable here (the other cases'
+    # missions run at 0.3-0.35 m/s and the baseline startles 0-1 fish per run).
+    "fast_transit": SilCase(
+        "fast_transit",
+        "transit",
+        45.0,
+        {"waypoints_m": ((0.0, -21.0, 6.0), (0.0, -15.0, 6.0)), "speed_m_s": 0.8},
+        {},
+        {"max_speed_horizontal_m_s": 1.0},
+    ),
 }
 
 
@@ -86,7 +100,7 @@ def run_case(
     case = CASES[name]
     cfg = case_scenario(case)
     lc = ClosedLoopConfig(rate=rate, fish_aware=fish_aware, faults=faults or Faults(), **loop)
-    res = run_closed_loop(cfg, seed, case.budget_s, lc)
+    res = run_closed_loop(cfg, seed, case.budget_s, lc, planner_cfg=PlannerConfig(**case.planner))
     m = res.metrics
     m["case"] = name
     m["events_autopilot"] = res.autopilot_events

@@ -1,13 +1,16 @@
 """Software-in-the-loop suite: the real runtime flies the simulated ArduSub over MAVLink.
 
 Each case of ``sim_tests/sil.py`` (net inspection, station keeping in a dense school, transit, a
-school swimming at the vehicle, turbid water with detection dropouts) over 5 seeds, flown
-fish-aware and fish-unaware (the baseline, same loop and seeds). Asserted: the command rate is
-held, path missions finish within their budget, the hull never comes within the hard minimum of
-a fish on path missions, and the loop never ends in a failure mode. The fish-aware vs baseline
-figures (time below the soft standoff, startles) are printed as a table; they are not yet
-asserted, because today's controller does not meet the issue's targets on every case (see the
-table in the output and the project's notes).
+school swimming at the vehicle, turbid water with detection dropouts, and a fast transit) over 5
+seeds, flown fish-aware and fish-unaware (the baseline, same loop and seeds). Asserted on every
+case: the hull never comes within the hard minimum of a fish, the command rate is held, the
+task is done within its budget (path missions finished on every seed; station holds at least
+95 % on average and 90 % on every seed). On the path cases the fish-aware vehicle spends less
+time closing on fish inside the standoff than the baseline; on the fast transit it startles at
+most half as many fish. The issue's "time below the soft standoff under 2 %" is printed, not
+asserted: an idle vehicle at these cases' start points has a fish inside 3.8 BL for 34-100 % of
+the time (``python -m sim_tests.sil --idle``), so no controller that cannot see all round can
+meet it (see docs/simulator.md).
 """
 
 import numpy as np
@@ -16,7 +19,9 @@ import pytest
 from sim_tests.sil import CASES, header, row, run_case
 
 SEEDS = range(5)
-PATH_CASES = {"net_inspection", "transit", "turbid"}
+PATH_CASES = {"net_inspection", "transit", "turbid", "fast_transit"}
+#: path cases flown at the scenarios' own speeds (fish-aware closing on close fish < baseline)
+CRUISE_CASES = {"net_inspection", "transit", "turbid"}
 
 
 @pytest.mark.sil
@@ -56,9 +61,20 @@ def test_sil_case_over_seeds(name):
         [m["closed_loop"]["mode_fraction"].get("planner_fallback", 0.0) for m in aware]
     )
     print(f"{name}: planner fallback fraction per seed {np.round(fallback, 3).tolist()}")
+    # The hull never comes within the hard minimum of a fish (1 BL, hull to fish body).
+    assert clear.min() >= 1.0, clear
     if name in PATH_CASES:
-        # The hull never comes within the hard minimum of a fish (1 BL, hull to fish body) ...
-        assert clear.min() >= 1.0
-        # ... and the mission is finished within its budget on most seeds (the issue asks for
-        # every seed: the printed progress shows the ones that stall among oncoming fish).
-        assert np.median(progress) >= 0.95, progress
+        # every mission finished within its budget
+        assert progress.min() >= 0.95, progress
+    else:
+        # station held within 0.5 m for 95 % of the hold on average (a yielding vehicle
+        # creeps back at 3 cm/s, so one seed may fall a little short)
+        assert progress.mean() >= 0.95 and progress.min() >= 0.9, progress
+    if name in CRUISE_CASES:
+        # fish-aware: less time closing on a fish that is inside the standoff
+        assert intr.mean() < intr_base.mean(), (intr, intr_base)
+    if name == "fast_transit":
+        # the case's premise: a fish-unaware vehicle at 0.8 m/s startles fish ...
+        assert st_base >= 3, st_base
+        # ... and the fish-aware one at most half as many (the issue's target)
+        assert st <= 0.5 * st_base, (st, st_base)

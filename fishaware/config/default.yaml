@@ -165,6 +165,7 @@ planner:
   approach_speed_m_s: 0.2  # fastest closing speed on a fish within that range, m/s
   blind_speed_m_s: 0.25  # in a school: fastest sideways/backward/vertical (unseen) speed, m/s
   blind_memory_s: 10.0  # the blind-side limit holds this long after the last fish tracked, s
+  school_speed_m_s: 0.4  # in a school: fastest horizontal speed (unseen fish abeam-ahead), m/s
   crowd_fish: 8  # yield when this many tracked fish are inside their standoff (0: never)
   crowd_speed_m_s: 0.03  # fastest speed while yielding, any direction, m/s
   crowd_time_constant_s: 2.0  # while yielding, close the gap to the reference over this, s
