@@ -74,7 +74,7 @@ class VelocityLoopConfig:
     max_setpoint_horizontal_m_s: float = spec(0.8, 0.01, 5.0, "largest setpoint sent, m/s")
     max_setpoint_vertical_m_s: float = spec(0.5, 0.01, 5.0, "largest vertical setpoint, m/s")
     drift_time_constant_s: float = spec(
-        5.0,
+        3.0,
         0.0,
         600.0,
         "time constant of the drift (water current) estimate, s: what the measured velocity "
@@ -88,9 +88,11 @@ class DriftObserver:
 
     The loop model of ``VelocityLoopConfig``: ``v + tau * dv/dt = gain * u + d`` per axis, with
     ``v`` the measured velocity over ground, ``u`` the setpoint sent and ``d`` the drift. Each
-    tick with a valid position (DVL) and a world-frame setpoint sent on the previous tick,
+    tick with a valid position (DVL) and a world-frame setpoint sent on the previous tick (or
+    none while disarmed: ``u = 0``, so the estimate is primed before the runtime engages),
     ``d`` is low-passed toward ``v + tau * dv/dt - gain * u`` with ``drift_time_constant_s``
-    and capped at ``max_drift_m_s``. Without a position or a setpoint the estimate is held.
+    and capped at ``max_drift_m_s``. Without a position, or armed with no setpoint of ours, the
+    estimate is held.
     """
 
     def __init__(self, cfg: VelocityLoopConfig) -> None:
@@ -110,12 +112,18 @@ class DriftObserver:
         v = np.asarray(state.velocity_m_s, dtype=np.float64)
         last, self._last = self._last, (now_s, v)
         T = self.cfg.drift_time_constant_s
-        if last is None or sent is None or sent.frame != Frame.WORLD_NED or T <= 0:
+        if sent is None and not state.armed:
+            u = np.zeros(3)  # disarmed, thrusters off: all the motion is drift
+        elif sent is not None and sent.frame == Frame.WORLD_NED:
+            u = np.asarray(sent.velocity_m_s, dtype=np.float64)
+        else:
+            return  # armed with no setpoint of ours (the autopilot's own hold): unknown input
+        if last is None or T <= 0:
             return
         dt = now_s - last[0]
         if dt <= 0:
             return
-        residual = v + self._tau * (v - last[1]) / dt - self._gain * sent.velocity_m_s
+        residual = v + self._tau * (v - last[1]) / dt - self._gain * u
         d = self.drift_m_s + min(1.0, dt / T) * (residual - self.drift_m_s)
         norm = float(np.linalg.norm(d))
         if norm > self.cfg.max_drift_m_s:

@@ -302,5 +302,5 @@ runtime:
     gain_vertical: 1.0
     max_setpoint_horizontal_m_s: 0.8
     max_setpoint_vertical_m_s: 0.5
-    drift_time_constant_s: 5.0  # drift (current) estimate time constant, s (0: none)
+    drift_time_constant_s: 3.0  # drift (current) estimate time constant, s (0: none)
     max_drift_m_s: 0.3  # largest drift the estimate may reach, m/s

@@ -256,3 +256,24 @@ def test_drift_observer_holds_without_a_position_and_caps_the_estimate():
         link.now = 0.1 * k
         obs.update(link.now, link.latest_state(np.inf), zero)
     np.testing.assert_array_equal(obs.drift_m_s, held)
+
+
+def test_drift_observer_primes_while_disarmed_and_holds_when_armed_without_our_setpoint():
+    from bridge.runtime import DriftObserver, VelocityLoopConfig
+
+    obs = DriftObserver(VelocityLoopConfig())
+    link = MemoryLink()  # disarmed: thrusters off, the vehicle moves with the current only
+    current = np.array([0.05, 0.02, 0.0])
+    for _ in range(150):
+        obs.update(link.now, link.latest_state(np.inf), None)
+        for _step in range(5):
+            link.vehicle.step(0.02, np.zeros(3), 0.0, current)
+        link.now += 0.1
+    np.testing.assert_allclose(obs.drift_m_s, current, atol=0.003)
+    primed = obs.drift_m_s.copy()
+    link.armed = True  # armed, but no setpoint of ours: the input is unknown, nothing learnt
+    link.vehicle.step(0.02, np.zeros(3), 0.0, -current)
+    for _ in range(20):
+        link.now += 0.1
+        obs.update(link.now, link.latest_state(np.inf), None)
+    np.testing.assert_array_equal(obs.drift_m_s, primed)
