@@ -83,6 +83,26 @@ class VelocityLoopConfig:
     max_drift_m_s: float = spec(0.3, 0.0, 2.0, "largest drift the estimate may reach, m/s")
 
 
+def loop_tau_s(c: VelocityLoopConfig) -> FloatArray:
+    """(3,) per-axis time constants of the velocity loop (north, east, down), s."""
+    return np.array([c.tau_horizontal_s, c.tau_horizontal_s, c.tau_vertical_s])
+
+
+def loop_gain(c: VelocityLoopConfig) -> FloatArray:
+    """(3,) per-axis achieved / commanded velocity of the loop."""
+    return np.array([c.gain_horizontal, c.gain_horizontal, c.gain_vertical])
+
+
+def loop_setpoint(target_m_s: FloatArray, c: VelocityLoopConfig) -> FloatArray:
+    """The world-frame setpoint whose steady response is ``target_m_s``, within the limits."""
+    u = np.asarray(target_m_s, dtype=np.float64) / loop_gain(c)
+    h = float(np.hypot(u[0], u[1]))
+    if h > c.max_setpoint_horizontal_m_s:
+        u[:2] *= c.max_setpoint_horizontal_m_s / h
+    u[2] = float(np.clip(u[2], -c.max_setpoint_vertical_m_s, c.max_setpoint_vertical_m_s))
+    return u
+
+
 class DriftObserver:
     """Estimates the drift over ground (water current) the autopilot's velocity loop leaves.
 
@@ -99,8 +119,8 @@ class DriftObserver:
         self.cfg = cfg
         self.drift_m_s = np.zeros(3)
         self._last: tuple[float, FloatArray] | None = None
-        self._tau = np.array([cfg.tau_horizontal_s, cfg.tau_horizontal_s, cfg.tau_vertical_s])
-        self._gain = np.array([cfg.gain_horizontal, cfg.gain_horizontal, cfg.gain_vertical])
+        self._tau = loop_tau_s(cfg)
+        self._gain = loop_gain(cfg)
 
     def update(
         self, now_s: float, state: VehicleState | None, sent: VelocityCommand | None
@@ -132,14 +152,9 @@ class DriftObserver:
 
     def setpoint(self, cmd: VelocityCommand) -> VelocityCommand:
         """The setpoint that holds ``cmd``'s world-frame velocity over ground, drift cancelled."""
-        c = self.cfg
-        if not c.enabled or cmd.frame != Frame.WORLD_NED:
+        if not self.cfg.enabled or cmd.frame != Frame.WORLD_NED:
             return cmd
-        u = (cmd.velocity_m_s - self.drift_m_s) / self._gain
-        h = float(np.hypot(u[0], u[1]))
-        if h > c.max_setpoint_horizontal_m_s:
-            u[:2] *= c.max_setpoint_horizontal_m_s / h
-        u[2] = float(np.clip(u[2], -c.max_setpoint_vertical_m_s, c.max_setpoint_vertical_m_s))
+        u = loop_setpoint(cmd.velocity_m_s - self.drift_m_s, self.cfg)
         return VelocityCommand(cmd.stamp_s, Frame.WORLD_NED, u, cmd.yaw_rate_rad_s, cmd.reason)
 
 
@@ -401,14 +416,7 @@ class Runtime:
         if not c.enabled or cmd.frame != Frame.WORLD_NED:
             return cmd
         a = plan.controls[0]
-        v = state.velocity_m_s
-        tau = np.array([c.tau_horizontal_s, c.tau_horizontal_s, c.tau_vertical_s])
-        gain = np.array([c.gain_horizontal, c.gain_horizontal, c.gain_vertical])
-        u = (v + tau * a[:3]) / gain
-        h = float(np.hypot(u[0], u[1]))
-        if h > c.max_setpoint_horizontal_m_s:
-            u[:2] *= c.max_setpoint_horizontal_m_s / h
-        u[2] = float(np.clip(u[2], -c.max_setpoint_vertical_m_s, c.max_setpoint_vertical_m_s))
+        u = loop_setpoint(state.velocity_m_s + loop_tau_s(c) * a[:3], c)
         r = state.yaw_rate_rad_s + c.tau_yaw_s * float(a[3])
         return VelocityCommand(cmd.stamp_s, Frame.WORLD_NED, u, r, cmd.reason)
 

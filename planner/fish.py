@@ -162,6 +162,31 @@ def braking_path(
     return out
 
 
+def braking_hard_minima(
+    fish_m: FloatArray,
+    d_hard_m: FloatArray,
+    braking_m: FloatArray,
+    stage_s: FloatArray,
+    cfg: PlannerConfig,
+) -> FloatArray:
+    """(n, H) hard minima a plan is checked against, with exact distances to each fish.
+
+    ``d_hard`` up to ``hard_horizon_s`` ahead, or what the braking path keeps (less 1 cm)
+    where that is less; none (0) after. The rule ``hard_bounds`` applies along the QP's
+    normals, for the fish the QP does not constrain and for plans made without one.
+    """
+    t = np.asarray(stage_s, dtype=np.float64)
+    gap = np.linalg.norm(np.asarray(fish_m) - np.asarray(braking_m)[None], axis=2) - 0.01
+    return np.asarray(
+        np.where(
+            t[None, :] <= cfg.hard_horizon_s + 1e-9,
+            np.minimum(np.asarray(d_hard_m)[:, None], np.maximum(gap, 0.0)),
+            0.0,
+        ),
+        dtype=np.float64,
+    )
+
+
 def hard_bounds(
     normals: FloatArray,
     fish_m: FloatArray,

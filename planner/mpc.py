@@ -27,6 +27,7 @@ from planner.detour import shape_reference
 from planner.fallback import safe_command
 from planner.fish import (
     approach_bounds,
+    braking_hard_minima,
     braking_path,
     check_forecast,
     fish_positions_now,
@@ -62,8 +63,8 @@ class PlanResult:
     Attributes:
         status: PlanStatus.
         command: the velocity command to send (world NED velocity + yaw rate); its ``reason``
-            is "mpc", "yield" (the MPC's plan while yielding to a school at the vehicle:
-            ``PlannerConfig.crowd_fish``), "hold" or "back_away".
+            is "mpc", "yield" (the closed-form creep of ``planner.crowd`` while yielding to a
+            school at the vehicle: ``PlannerConfig.crowd_fish``), "hold" or "back_away".
         solve_time_s: wall time of the whole solve, s.
         times_s: (H,) stage times, s.
         path: (H, 4) planned ``north, east, down, yaw`` at ``times_s`` (m, rad); for a fallback
@@ -136,6 +137,8 @@ class Planner:
         self._last_fish_s = -np.inf  # when a fish was last in the forecast (blind-side limit)
         self._crowd = False  # yielding to a school at the vehicle (crowd_fish)
         self._crowd_now_s = float("nan")  # the tick the crowd decision was made for
+        # the standoffs of the last forecast seen: speed_scale and solve of one tick share them
+        self._standoff_of: tuple[FishForecast, tuple[FloatArray, FloatArray]] | None = None
         self.last_problem: MPCProblem | None = None
         self.last_initial_guess: tuple[FloatArray, FloatArray] | None = None
         self.reach_speed_m_s = float(
@@ -171,13 +174,13 @@ class Planner:
             state.position_m, state.velocity_m_s, fish, now_s, self.cfg, self.r_vehicle_m
         )
 
-    def crowded(
-        self,
-        position_m: FloatArray,
-        fish: FishForecast,
-        now_s: float,
-        d_soft_m: FloatArray | None = None,
-    ) -> bool:
+    def _standoff(self, fish: FishForecast) -> tuple[FloatArray, FloatArray]:
+        """``standoff_m`` of ``fish``, computed once per forecast object."""
+        if self._standoff_of is None or self._standoff_of[0] is not fish:
+            self._standoff_of = (fish, standoff_m(fish, self.cfg, self.r_vehicle_m))
+        return self._standoff_of[1]
+
+    def crowded(self, position_m: FloatArray, fish: FishForecast, now_s: float) -> bool:
         """Whether the planner yields to a school at the vehicle this tick (``crowd_fish``).
 
         Counts the fish whose first forecast stage is inside its soft standoff of the vehicle:
@@ -189,8 +192,7 @@ class Planner:
             return self._crowd
         inside = 0
         if cfg.crowd_fish > 0 and len(fish):
-            if d_soft_m is None:
-                d_soft_m = standoff_m(fish, cfg, self.r_vehicle_m)[0]
+            d_soft_m = self._standoff(fish)[0]
             dist = np.linalg.norm(fish.position_m[:, 0] - np.asarray(position_m), axis=1)
             inside = int(np.count_nonzero(dist < d_soft_m[:, 0]))
         if cfg.crowd_fish <= 0:
@@ -218,11 +220,11 @@ class Planner:
         if problem is not None:
             # fish that passed their checks still steer the fallback (back away from them)
             good = fish if fish_err is None else None
-            hard = standoff_m(fish, cfg, self.r_vehicle_m)[1] if good is not None else None
+            hard = self._standoff(fish)[1] if good is not None else None
             return self._fallback(
                 PlanStatus.INVALID_INPUT, problem, state, good, hard, times, now_s, t_start
             )
-        d_soft, d_hard = standoff_m(fish, cfg, self.r_vehicle_m)
+        d_soft, d_hard = self._standoff(fish)
         x0 = np.concatenate(
             [state.position_m, [state.yaw_rad], state.velocity_m_s, [state.yaw_rate_rad_s]]
         )
@@ -232,7 +234,7 @@ class Planner:
         if len(fish):
             self._last_fish_s = now_s
         in_school = now_s - self._last_fish_s <= cfg.blind_memory_s
-        if self.crowded(state.position_m, fish, now_s, d_soft):
+        if self.crowded(state.position_m, fish, now_s):
             return self._yield(state, fish, reference, d_soft, d_hard, times, now_s, t_start)
         if in_school:
             # fish just outside the camera's view are closed on at v cos(half FOV): keep that
@@ -304,13 +306,7 @@ class Planner:
         # that is all the vehicle can do, none beyond hard_horizon_s
         # (fish left out of the QP: the hard minimum within hard_horizon_s, or what braking
         # keeps where less)
-        t_rel = times - now_s
-        brake_gap = np.linalg.norm(fish.position_m - brake_path[None], axis=2) - 0.01
-        hard_all = np.where(
-            t_rel[None, :] <= cfg.hard_horizon_s + 1e-9,
-            np.minimum(d_hard[:, None], np.maximum(brake_gap, 0.0)),
-            0.0,
-        )
+        hard_all = braking_hard_minima(fish.position_m, d_hard, brake_path, times - now_s, cfg)
         hard_all[sel] = dh_k
         min_bl, margin = _clearance(path, fish, hard_all, self.r_vehicle_m)
         failure = _failure(sol, time.perf_counter() - t_start, margin, cfg)
@@ -334,11 +330,7 @@ class Planner:
         self._prev = (times, sol.X.copy(), sol.U.copy())
         self._u_prev = sol.U[0].copy()
         cmd = VelocityCommand(
-            now_s,
-            Frame.WORLD_NED,
-            sol.X[0, 4:7].copy(),
-            float(sol.X[0, 7]),
-            "mpc",
+            now_s, Frame.WORLD_NED, sol.X[0, 4:7].copy(), float(sol.X[0, 7]), "mpc"
         )
         return PlanResult(
             PlanStatus.OK,
@@ -401,12 +393,8 @@ class Planner:
         t_rel = times - now_s
         p = braking_path(p0, v0 - v, t_rel, cfg) + t_rel[:, None] * v[None]
         path = np.concatenate([p, np.full((len(times), 1), state.yaw_rad)], axis=1)
-        brake_gap = np.linalg.norm(fish.position_m - braking_path(p0, v0, t_rel, cfg)[None], axis=2)
-        hard = np.where(
-            t_rel[None, :] <= cfg.hard_horizon_s + 1e-9,
-            np.minimum(d_hard[:, None], np.maximum(brake_gap - 0.01, 0.0)),
-            0.0,
-        )
+        brake = braking_path(p0, v0, t_rel, cfg)
+        hard = braking_hard_minima(fish.position_m, d_hard, brake, t_rel, cfg)
         min_bl, margin = _clearance(path, fish, hard, self.r_vehicle_m)
         inside = np.linalg.norm(fish.position_m[:, 0] - p0, axis=1) < d_soft[:, 0]
         detail = f"yielding: {int(np.count_nonzero(inside))} fish inside their standoff"
@@ -414,7 +402,7 @@ class Planner:
             # a forecast comes closer to the creep than braking keeps: stop where braking
             # stops instead (meets every bound it relaxed to, by construction)
             v = np.zeros(3)
-            p = braking_path(p0, v0, t_rel, cfg)
+            p = brake
             path[:, :3] = p
             min_bl, margin = _clearance(path, fish, hard, self.r_vehicle_m)
             detail += "; stopping (the creep would cross a hard minimum)"
