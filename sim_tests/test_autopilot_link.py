@@ -406,3 +406,13 @@ def test_preflight_fails_clearly_when_nothing_answers(tmp_path):
     finally:
         s.close()
     assert rc == 1 and f"{url}: expected a HEARTBEAT from system 1 within 0.5 s" in out
+
+
+def test_send_neutral_sticks_on_request(pair):
+    srv, link = pair(position=True)
+    ap = srv.autopilot
+    ap.sticks = (300, 0, 500, 0)  # as if a pilot had deflected x
+    t_before = link.now()
+    assert link.send_neutral_sticks()
+    assert wait_for(lambda: ap.sticks == (0, 0, 500, 0), 1.0) is not None
+    assert ap.last_pilot_input_s >= t_before

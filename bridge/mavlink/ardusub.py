@@ -311,6 +311,15 @@ class ArduSubLink:
                 self._send_sticks(self._sticks if fresh else NEUTRAL)
             self._stop.wait(period)
 
+    def send_neutral_sticks(self) -> bool:
+        """Send one neutral MANUAL_CONTROL now, on explicit request, engaged or not.
+
+        For a preflight: a vehicle without an RC receiver reports its pilot-input failsafe
+        until sticks arrive; neutral sticks tell that apart from a real failsafe. Returns
+        False (nothing sent) on a replay or a closed connection.
+        """
+        return self._send_sticks(NEUTRAL)
+
     def _send_sticks(self, sticks: tuple[int, int, int, int]) -> bool:
         x, y, z, r = sticks
         return self._send(mav.MAVLink_manual_control_message(self.cfg.target_sysid, x, y, z, r, 0))
