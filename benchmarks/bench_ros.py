@@ -111,7 +111,8 @@ class _Source:
 
 def in_process(calib: Any, L: np.ndarray, R: np.ndarray, det: BenchDetector, n: int) -> dict:
     from bridge.mavlink.ardusub import ArduSubLink
-    from bridge.runtime import Runtime, RuntimeConfig
+    from bridge.runtime import Runtime
+    from control import RuntimeConfig
     from estimation import FishTracker
     from fishaware.mission import MissionConfig
     from fishaware.rig import StereoRigConfig, VehicleBodyConfig
@@ -155,8 +156,8 @@ def in_process(calib: Any, L: np.ndarray, R: np.ndarray, det: BenchDetector, n: 
                 time.sleep(max(0.0, 0.1 - ticks[-1]))  # the runtime's 10 Hz
             out[name] = ticks
             out[name + " latency"] = lat
-            out[name + " no pose"] = rt.counters.frames_without_pose
-            out[name + " tracks"] = rep.n_tracks
+            out[name + " no pose"] = rt.controller.counters.frames_without_pose
+            out[name + " tracks"] = rep.decision.n_tracks
             link.stop()
     finally:
         link.close()

@@ -42,8 +42,8 @@ from bridge.mavlink.config import MavlinkConfig
 from bridge.mavlink.link import LinkError
 from bridge.mavlink.preflight import readiness
 from bridge.recording import McapRecorder
-from bridge.runtime import Runtime, RuntimeConfig, TickReport
-from bridge.watchdog import RuntimeMode
+from bridge.runtime import Runtime, TickReport
+from control import RuntimeConfig, RuntimeMode
 from estimation import EstimationConfig, FishTracker
 from fishaware import rundir
 from fishaware.config import ConfigError, load, load_yaml, spec, to_mapping
@@ -345,12 +345,12 @@ def _loop(
             next_status[0] += cfg.run.status_period_s
             lat = (
                 "-"
-                if not math.isfinite(r.perception_latency_s)
-                else f"{r.perception_latency_s:.2f}"
+                if not math.isfinite(r.decision.perception_latency_s)
+                else f"{r.decision.perception_latency_s:.2f}"
             )
             _say(
                 f"t={r.now_s - start:6.1f} s {r.mode.value:<16} progress {100 * r.progress:5.1f} % "
-                f"tracks {r.n_tracks:3d} latency {lat} s  ({r.reason})"
+                f"tracks {r.decision.n_tracks:3d} latency {lat} s  ({r.reason})"
             )
         if r.mode == RuntimeMode.PILOT_OVERRIDE:
             outcome.append((f"pilot took over ({r.reason})", EXIT_PILOT))
@@ -396,10 +396,16 @@ def _summary(
     end: str,
     out: Path,
 ) -> dict[str, Any]:
-    lat = np.array([t.perception_latency_s for t in ticks if math.isfinite(t.perception_latency_s)])
+    lat = np.array(
+        [
+            t.decision.perception_latency_s
+            for t in ticks
+            if math.isfinite(t.decision.perception_latency_s)
+        ]
+    )
     sent = [t.now_s for t in ticks if t.sent is not None]
     span = ticks[-1].now_s - ticks[0].now_s if len(ticks) > 1 else 0.0
-    c = rt.counters
+    c, k = rt.counters, rt.controller.counters
     return {
         "result": result,
         "end": end,
@@ -411,12 +417,13 @@ def _summary(
         "counters": {
             "commands_sent": c.commands_sent,
             "commands_withheld": c.commands_withheld,
-            "observation_frames": c.observation_frames,
-            "frames_without_pose": c.frames_without_pose,
-            "planner_fallbacks": c.planner_fallbacks,
+            "observation_frames": k.observation_frames,
+            "frames_without_pose": k.frames_without_pose,
+            "planner_fallbacks": k.planner_fallbacks,
             "stops_sent": c.stops_sent,
         },
-        "events": [list(e) for e in rt.supervisor.events],
+        "decisions": dict(k.kinds),
+        "events": [list(e) for e in rt.controller.supervisor.events],
         "camera_stats": source.stats.summary(),
         "link": to_mapping(rt.link.status()) if hasattr(rt.link, "status") else None,
         "files": sorted(p.name for p in out.iterdir()),

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from bridge.mavlink.config import MavlinkConfig
 from bridge.run_cli import RunConfig
-from bridge.runtime import RuntimeConfig
+from control import RuntimeConfig
 from estimation.config import EstimationConfig
 from fishaware.config import from_mapping, load_yaml
 from fishaware.mission import MissionConfig

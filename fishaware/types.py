@@ -9,7 +9,7 @@ stage handed garbage fails at the boundary instead of deep inside an algorithm.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import IntEnum
+from enum import Enum, IntEnum
 from typing import Any
 
 import numpy as np
@@ -444,6 +444,23 @@ class VehicleState:
             "depth": now_s - self.depth_stamp_s,
             "heartbeat": now_s - self.heartbeat_stamp_s,
         }
+
+
+class CommandKind(Enum):
+    """What a tick's command is, as the planner and the control core decide it.
+
+    ``PLAN``: the MPC's plan; ``YIELD``: the closed-form creep among a school at the vehicle;
+    ``HOLD``: zero velocity (a fallback, a completed mission, a finished stop ramp);
+    ``BACK_AWAY``: away from a fish inside its hard minimum; ``STOP``: one explicit stop
+    (zero velocity and yaw rate) on the vehicle's command path; ``NONE``: send nothing at all.
+    """
+
+    PLAN = "plan"
+    YIELD = "yield"
+    HOLD = "hold"
+    BACK_AWAY = "back_away"
+    STOP = "stop"
+    NONE = "none"
 
 
 @dataclass(frozen=True, slots=True)

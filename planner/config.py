@@ -165,7 +165,21 @@ class PlannerConfig:
         1, 1, 50, "QP solves per tick (1: real-time iteration, the plan converges across ticks)"
     )
     scp_tolerance_m: float = spec(0.005, 1e-6, 1.0, "SCP stops when the plan moves less than this")
-    time_budget_s: float = spec(0.08, 0.0, 10.0, "over this solve time the plan is discarded, s")
+    time_budget_s: float = spec(
+        0.08,
+        0.0,
+        10.0,
+        "over this wall-clock solve time the plan is discarded, s (0: off). Live runs only: "
+        "the simulator turns it off, so a seeded run decides the same on a busy machine, and "
+        "the work budget below holds everywhere",
+    )
+    max_admm_iterations_per_tick: int = spec(
+        1000,
+        0,
+        1000000,
+        "work budget: over this many OSQP iterations in one tick the plan is discarded (counts "
+        "solver work, not time: ~0.1 ms per iteration with 50 constrained fish on 2 cores; 0: off)",
+    )
     verify_tolerance_m: float = spec(0.005, 0.0, 1.0, "allowed hard-minimum shortfall in checks, m")
     osqp_eps_abs: float = spec(3e-4, 1e-10, 1e-1, "OSQP absolute tolerance")
     osqp_eps_rel: float = spec(3e-4, 1e-10, 1e-1, "OSQP relative tolerance")

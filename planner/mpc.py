@@ -20,7 +20,14 @@ import numpy as np
 
 from fishaware.frames import FloatArray, Frame
 from fishaware.rig import VehicleBodyConfig
-from fishaware.types import FishForecast, IntArray, MissionReference, VehicleState, VelocityCommand
+from fishaware.types import (
+    CommandKind,
+    FishForecast,
+    IntArray,
+    MissionReference,
+    VehicleState,
+    VelocityCommand,
+)
 from planner.config import PlannerConfig
 from planner.crowd import yield_velocity
 from planner.detour import shape_reference
@@ -82,6 +89,8 @@ class PlanResult:
         qp_iterations: ADMM iterations summed over this tick's QPs.
         max_soft_violation_m: largest planned shortfall from a soft standoff, m.
         detail: one sentence on why a fallback was chosen ("" for OK).
+        kind: what ``command`` is: PLAN (the MPC's plan), YIELD (the creep), HOLD or BACK_AWAY
+            (the fallbacks of ``planner.fallback.safe_command``).
     """
 
     status: PlanStatus
@@ -101,6 +110,7 @@ class PlanResult:
     qp_iterations: int = 0
     max_soft_violation_m: float = 0.0
     detail: str = ""
+    kind: CommandKind = CommandKind.PLAN
 
     @property
     def ok(self) -> bool:
@@ -298,7 +308,9 @@ class Planner:
             step = float(np.max(np.abs(sol.X[:, :3] - X_lin[:, :3])))
             X_lin, U_lin = sol.X, sol.U
             converged = step < cfg.scp_tolerance_m
-            over = cfg.time_budget_s > 0 and time.perf_counter() - t_start > cfg.time_budget_s
+            over = (
+                cfg.time_budget_s > 0 and time.perf_counter() - t_start > cfg.time_budget_s
+            ) or (0 < cfg.max_admm_iterations_per_tick < admm)
             if converged or over or iters >= cfg.max_scp_iterations:
                 break
         path = sol.X[:, :4]
@@ -309,7 +321,7 @@ class Planner:
         hard_all = braking_hard_minima(fish.position_m, d_hard, brake_path, times - now_s, cfg)
         hard_all[sel] = dh_k
         min_bl, margin = _clearance(path, fish, hard_all, self.r_vehicle_m)
-        failure = _failure(sol, time.perf_counter() - t_start, margin, cfg)
+        failure = _failure(sol, time.perf_counter() - t_start, admm, margin, cfg)
         if failure is not None:
             return self._fallback(
                 failure[0],
@@ -425,6 +437,7 @@ class Planner:
             fish.track_id[inside].copy(),
             0.0,
             detail=detail,
+            kind=CommandKind.YIELD,
         )
 
     def _fallback(
@@ -442,7 +455,7 @@ class Planner:
     ) -> PlanResult:
         self.reset()
         pos = state.position_m
-        cmd, _ = safe_command(pos, fish, d_hard, now_s, self.cfg, self.r_vehicle_m)
+        cmd, away_from = safe_command(pos, fish, d_hard, now_s, self.cfg, self.r_vehicle_m)
         H = len(times)
         if np.all(np.isfinite(pos)):
             p = pos[None, :] + (times - now_s)[:, None] * cmd.velocity_m_s[None, :]
@@ -469,11 +482,12 @@ class Planner:
             0,
             0.0,
             detail,
+            CommandKind.HOLD if away_from is None else CommandKind.BACK_AWAY,
         )
 
 
 def _failure(
-    sol: QPSolution, elapsed_s: float, hard_margin_m: float, cfg: PlannerConfig
+    sol: QPSolution, elapsed_s: float, admm: int, hard_margin_m: float, cfg: PlannerConfig
 ) -> tuple[PlanStatus, str] | None:
     """Why this tick's plan may not be sent, or None when it may."""
     if not sol.solved:
@@ -482,6 +496,11 @@ def _failure(
         if "time limit" in sol.status:
             return PlanStatus.OVER_BUDGET, f"OSQP: {sol.status}"
         return PlanStatus.NOT_CONVERGED, f"OSQP: {sol.status}"
+    if 0 < cfg.max_admm_iterations_per_tick < admm:
+        return (
+            PlanStatus.OVER_BUDGET,
+            f"solver work {admm} OSQP iterations, budget {cfg.max_admm_iterations_per_tick}",
+        )
     if cfg.time_budget_s > 0 and elapsed_s > cfg.time_budget_s:
         budget_ms = cfg.time_budget_s * 1e3
         return (

@@ -3,8 +3,8 @@
 import numpy as np
 
 from bridge.mavlink.link import CommandPath
-from bridge.runtime import Runtime, RuntimeConfig
-from bridge.watchdog import RuntimeMode
+from bridge.runtime import Runtime
+from control import RuntimeConfig, RuntimeMode
 from estimation import FishTracker
 from fishaware.frames import Frame
 from fishaware.mission import MissionConfig
@@ -208,7 +208,7 @@ def test_dead_reckoning_without_position_estimate_still_avoids_fish():
 def _drift_run(observe: bool, current=(0.06, -0.04, 0.0), seconds=40.0):
     """A SimVehicle in a current, sent zero-velocity yield setpoints at 10 Hz for ``seconds``;
     with ``observe`` they go through the DriftObserver. Its path and the final estimate."""
-    from bridge.runtime import DriftObserver, VelocityLoopConfig
+    from control.velocity_loop import DriftObserver, VelocityLoopConfig
 
     link = MemoryLink()
     obs = DriftObserver(VelocityLoopConfig())
@@ -240,7 +240,7 @@ def test_drift_observer_holds_a_yielding_vehicle_against_the_current():
 
 
 def test_drift_observer_holds_without_a_position_and_caps_the_estimate():
-    from bridge.runtime import DriftObserver, VelocityLoopConfig
+    from control.velocity_loop import DriftObserver, VelocityLoopConfig
 
     obs = DriftObserver(VelocityLoopConfig(max_drift_m_s=0.1))
     link = MemoryLink()
@@ -259,7 +259,7 @@ def test_drift_observer_holds_without_a_position_and_caps_the_estimate():
 
 
 def test_drift_observer_primes_while_disarmed_and_holds_when_armed_without_our_setpoint():
-    from bridge.runtime import DriftObserver, VelocityLoopConfig
+    from control.velocity_loop import DriftObserver, VelocityLoopConfig
 
     obs = DriftObserver(VelocityLoopConfig())
     link = MemoryLink()  # disarmed: thrusters off, the vehicle moves with the current only

@@ -1,7 +1,7 @@
-"""The runtime's supervisor: which state the controller is in, and what it may send.
+"""The control core's supervisor: which state the controller is in, and what it may send.
 
-Every tick the runtime hands the supervisor what it knows (telemetry, link health, how fresh
-the perception is, whether the planner succeeded) and gets back a ``Decision``: the mode, whether
+Every tick the controller hands the supervisor what it knows (telemetry, link health, how fresh
+the perception is, whether the planner succeeded) and gets back a ``Verdict``: the mode, whether
 commands may go to the vehicle at all, and a scale for the planner's command (used to slow to a
 stop when perception goes stale). The reactions:
 
@@ -62,7 +62,7 @@ class WatchdogConfig:
 
 
 @dataclass(frozen=True, slots=True)
-class Decision:
+class Verdict:
     """The supervisor's answer for one tick.
 
     Attributes:
@@ -96,6 +96,15 @@ class Supervisor:
         self.engaged_mode = autopilot_mode
         self.mode = RuntimeMode.ACTIVE
 
+    def disengage(self, now_s: float, reason: str = "disengaged") -> None:
+        """The operator (or the end of a run) handed the vehicle back: command nothing more."""
+        if self.engaged_mode is not None:
+            self.events.append((now_s, RuntimeMode.WAITING.value, reason))
+        self.engaged_mode = None
+        self.mode = RuntimeMode.WAITING
+        self._stop_sent = False
+        self._stale_since_s = None
+
     def resume(self) -> None:
         """An operator hands control back after a pilot override."""
         if self.mode == RuntimeMode.PILOT_OVERRIDE:
@@ -114,11 +123,11 @@ class Supervisor:
         last_observation_s: float | None,
         planner_ok: bool,
         mission_complete: bool,
-    ) -> Decision:
+    ) -> Verdict:
         """Decide this tick's mode and what may be sent (see the module table)."""
         cfg = self.cfg
         if self.mode == RuntimeMode.PILOT_OVERRIDE:
-            return Decision(self.mode, False, 0.0, False, "pilot has control")
+            return Verdict(self.mode, False, 0.0, False, "pilot has control")
         if (
             state is None
             or now_s - state.stamp_s > cfg.link_timeout_s
@@ -126,13 +135,13 @@ class Supervisor:
         ):
             self._enter(now_s, RuntimeMode.LINK_LOST, "autopilot not heard")
             self._stop_sent = False
-            return Decision(self.mode, False, 0.0, False, "link lost: not commanding")
+            return Verdict(self.mode, False, 0.0, False, "link lost: not commanding")
         if self.engaged_mode is None:
-            return Decision(RuntimeMode.WAITING, False, 0.0, False, "not engaged")
+            return Verdict(RuntimeMode.WAITING, False, 0.0, False, "not engaged")
         if not state.armed or state.mode != self.engaged_mode:
             why = "disarmed" if not state.armed else f"mode changed to {state.mode}"
             self._enter(now_s, RuntimeMode.PILOT_OVERRIDE, f"{why} by someone else")
-            return Decision(self.mode, False, 0.0, False, f"{why}: not commanding")
+            return Verdict(self.mode, False, 0.0, False, f"{why}: not commanding")
         ages = state.age_s(now_s)
         stale = min(ages["attitude"], ages["depth"]) > cfg.telemetry_timeout_s or (
             state.position_valid and ages["position"] > cfg.position_timeout_s
@@ -141,11 +150,11 @@ class Supervisor:
             self._enter(now_s, RuntimeMode.TELEMETRY_STALE, "telemetry stale")
             once = not self._stop_sent
             self._stop_sent = True
-            return Decision(self.mode, False, 0.0, once, "telemetry stale: stopped")
+            return Verdict(self.mode, False, 0.0, once, "telemetry stale: stopped")
         self._stop_sent = False
         if mission_complete:
             self._enter(now_s, RuntimeMode.COMPLETE, "mission complete")
-            return Decision(self.mode, True, 0.0, False, "mission complete: holding")
+            return Verdict(self.mode, True, 0.0, False, "mission complete: holding")
         fresh = last_observation_s is not None and (
             now_s - last_observation_s <= cfg.perception_timeout_s
         )
@@ -155,10 +164,10 @@ class Supervisor:
             self._enter(now_s, RuntimeMode.NO_PERCEPTION, "no fresh perception")
             ramp = cfg.stop_ramp_s
             scale = 0.0 if ramp <= 0 else max(0.0, 1.0 - (now_s - self._stale_since_s) / ramp)
-            return Decision(self.mode, True, scale, False, "no fresh perception: slowing to hold")
+            return Verdict(self.mode, True, scale, False, "no fresh perception: slowing to hold")
         self._stale_since_s = None
         if not planner_ok:
             self._enter(now_s, RuntimeMode.PLANNER_FALLBACK, "planner failed")
-            return Decision(self.mode, True, 1.0, False, "planner fallback command")
+            return Verdict(self.mode, True, 1.0, False, "planner fallback command")
         self._enter(now_s, RuntimeMode.ACTIVE, "nominal")
-        return Decision(self.mode, True, 1.0, False, "nominal")
+        return Verdict(self.mode, True, 1.0, False, "nominal")

@@ -3,7 +3,7 @@ import itertools
 import numpy as np
 import pytest
 
-from bridge.watchdog import RuntimeMode, Supervisor, WatchdogConfig
+from control.supervisor import RuntimeMode, Supervisor, WatchdogConfig
 from fishaware.frames import Frame
 from fishaware.pose import Pose
 from fishaware.types import VehicleState
