@@ -3,8 +3,10 @@
 - OpenCV stereo calibration as written by OpenCV's ``stereo_calib`` sample: ``intrinsics.yml``
   (``M1 D1 M2 D2``) and ``extrinsics.yml`` (``R T``, optionally ``R1 R2 P1 P2 Q``), or one file
   holding all of them. The sample writes no image size and no unit: the size is read from
-  ``image_width``/``image_height`` or ``imageSize`` when present, else must be passed; the unit
-  of ``T`` (the checkerboard's square-size unit) must always be declared.
+  ``image_width``/``image_height`` or ``imageSize`` when present, else must be passed. The unit
+  of ``T`` (the checkerboard's square-size unit) is declared, or inferred where only one of m
+  and mm gives a baseline an ROV stereo rig can have (``ROV_BASELINE_RANGE_M``); the inference
+  is stated in the calibration's ``source``, and an undecidable ``T`` is refused.
 - A pair of ROS ``camera_info`` YAML files (``camera_calibration``'s output): left and right,
   with the baseline in the right projection matrix (``P[0,3] = -fx b``), metres by ROS convention.
 - The project's own YAML (``fishaware_stereo_calibration: 1``), which states its unit.
@@ -26,6 +28,10 @@ from perception.calibration import UNIT_SCALE_M, CalibrationError, StereoCalibra
 
 PROJECT_KEY = "fishaware_stereo_calibration"
 
+# Baselines an ROV stereo rig can have, m: from a compact housing (~1 cm) to a wide frame-mounted
+# pair (1 m). Used only to infer an undeclared unit of T, never to reject a declared one.
+ROV_BASELINE_RANGE_M = (0.01, 1.0)
+
 
 def _unit_scale(source: str, unit: str | None) -> float:
     if unit not in UNIT_SCALE_M:
@@ -36,6 +42,42 @@ def _unit_scale(source: str, unit: str | None) -> float:
             unit if unit is not None else "none",
         )
     return UNIT_SCALE_M[unit]
+
+
+def infer_translation_unit(source: str, T: Any) -> tuple[str, str]:
+    """The unit of an undeclared OpenCV ``T``, and a sentence saying how it was inferred.
+
+    A unit is inferred only when exactly one of m and mm puts ``|T|`` inside
+    ``ROV_BASELINE_RANGE_M`` (|T| = 0.0652 can only be 65.2 mm: 0.0652 mm is no stereo rig);
+    otherwise the unit must be declared.
+
+    Raises:
+        CalibrationError: naming ``source`` when neither or both units are plausible.
+    """
+    try:
+        t = float(np.linalg.norm(np.asarray(T, dtype=np.float64)))
+    except (TypeError, ValueError):
+        raise CalibrationError(source, "T", "a numeric 3-vector", T) from None
+    lo, hi = ROV_BASELINE_RANGE_M
+    fits = [u for u, scale in UNIT_SCALE_M.items() if lo <= t * scale <= hi]
+    as_mm = {u: t * scale * 1e3 for u, scale in UNIT_SCALE_M.items()}
+    if len(fits) != 1:
+        raise CalibrationError(
+            source,
+            "translation unit",
+            "a declared unit of T, 'm' or 'mm' (e.g. --translation-unit mm)",
+            f"none, and |T| = {t:g} cannot be told apart ({as_mm['m']:g} mm if in m, "
+            f"{as_mm['mm']:g} mm if in mm: {'both' if fits else 'neither'} in the "
+            f"{lo * 1e3:g}-{hi * 1e3:g} mm of an ROV stereo rig)",
+        )
+    unit = fits[0]
+    other = "mm" if unit == "m" else "m"
+    note = (
+        f"translation unit {unit} inferred: |T| = {t:g} is a {as_mm[unit]:g} mm baseline in "
+        f"{unit} and {as_mm[other]:g} mm in {other}, and only {unit} is inside the "
+        f"{lo * 1e3:g}-{hi * 1e3:g} mm of an ROV stereo rig; pass --translation-unit to override"
+    )
+    return unit, note
 
 
 def _read_opencv(path: Path) -> dict[str, Any]:
@@ -103,6 +145,9 @@ def load_opencv(
     epath = Path(extrinsics) if extrinsics is not None else ipath
     extr = _read_opencv(epath) if extrinsics is not None else intr
     src_i, src_e = str(ipath), str(epath)
+    note = ""
+    if translation_unit is None:
+        translation_unit, note = infer_translation_unit(src_e, _need(src_e, extr, "T"))
     scale = _unit_scale(src_e, translation_unit)
     size = _image_size(src_i, {**extr, **intr}, image_size_px)
     rect: dict[str, Any] = {}
@@ -125,7 +170,8 @@ def load_opencv(
         D2=_need(src_i, intr, "D2"),
         R=_need(src_e, extr, "R"),
         T=T,
-        source=f"{src_i} + {src_e}" if extrinsics is not None else src_i,
+        source=(f"{src_i} + {src_e}" if extrinsics is not None else src_i)
+        + (f" ({note})" if note else ""),
         **rect,
     )
 
@@ -227,6 +273,14 @@ def load_ros_pair(
         raise CalibrationError(str(rp), "projection_matrix", "a positive focal length", P2[0, 0])
     b = -P2[0, 3] / P2[0, 0]
     # Rectified frames are parallel and offset by b: p_r = R2^T (R1 p_l - [b, 0, 0]).
+    if b == 0 and P1[0, 3] != 0:  # the baseline sits in the first file: the right camera's
+        raise CalibrationError(
+            str(rp),
+            "projection_matrix",
+            "P[0,3] = -fx b with b != 0 in the right camera's file",
+            f"0.0, while {lp} has P[0,3] = {P1[0, 3]:g}: the files look swapped: pass the "
+            "left camera first",
+        )
     if b == 0:
         raise CalibrationError(str(rp), "projection_matrix", "P[0,3] = -fx b with b != 0", 0.0)
     R = R2.T @ R1
@@ -320,7 +374,8 @@ def load_calibration(
 
     One file: the project YAML, or an OpenCV file with all of ``M1 D1 M2 D2 R T``. Two files:
     OpenCV ``intrinsics.yml`` + ``extrinsics.yml`` (either order), or ROS left + right
-    ``camera_info``. ``translation_unit`` overrides the unit (required for OpenCV files).
+    ``camera_info``. ``translation_unit`` overrides the unit; OpenCV files without it get the
+    unit ``infer_translation_unit`` can tell, or are refused.
     """
     ps = [Path(p) for p in paths]
     if not 1 <= len(ps) <= 2:

@@ -61,11 +61,54 @@ def test_opencv_pair_loads_in_mm_and_computes_rectification_when_absent(tmp_path
     _same(load_opencv(ip2, ep2, "m"), c)
 
 
-def test_opencv_unit_must_be_declared_and_mix_up_is_caught(tmp_path: Path):
+def _zed_like(baseline_m: float) -> StereoCalibration:
+    """The fixture rig with its T scaled to ``baseline_m`` (a ZED has 0.0652 m... or 0.12 m)."""
+    c = distorted_calibration()
+    T = c.T_m * baseline_m / np.linalg.norm(c.T_m)
+    return StereoCalibration(1920, 1200, c.K1, c.D1, c.K2, c.D2, c.R, T, source="fixture")
+
+
+@pytest.mark.parametrize(
+    ("baseline_m", "unit_scale", "unit"),
+    [(0.0652, 1.0, "m"), (0.0419, 1000.0, "mm"), (0.012, 1.0, "m"), (0.9, 1000.0, "mm")],
+)
+def test_opencv_unit_is_inferred_where_only_one_is_plausible(
+    tmp_path: Path, baseline_m: float, unit_scale: float, unit: str
+):
+    c = _zed_like(baseline_m)
+    ip, ep = write_opencv(c, tmp_path, unit_scale=unit_scale)
+    loaded = load_calibration([ip, ep])
+    print(loaded.source)
+    _same(loaded, c)
+    t = baseline_m * unit_scale
+    other = "mm" if unit == "m" else "m"
+    in_other_mm = baseline_m * 1e3 * (1e3 if other == "m" else 1e-3)
+    assert (
+        f"translation unit {unit} inferred: |T| = {t:g} is a {baseline_m * 1e3:g} mm baseline "
+        f"in {unit} and {in_other_mm:g} mm in {other}, and only {unit} is inside the 10-1000 mm"
+    ) in loaded.source
+    # A declared unit is used as declared: no inference, no note.
+    assert "translation unit" not in load_calibration([ip, ep], translation_unit=unit).source
+
+
+@pytest.mark.parametrize("t", [3.0, 0.005, 5000.0])
+def test_opencv_unit_is_refused_where_no_unit_is_plausible(tmp_path: Path, t: float):
+    # |T| = 3: 3 m is too wide for an ROV rig and 3 mm too narrow, so the unit must be declared.
+    c = distorted_calibration()
+    ip, ep = write_opencv(c, tmp_path, unit_scale=t / np.linalg.norm(c.T_m))
+    with pytest.raises(CalibrationError) as err:
+        load_calibration([ip, ep])
+    print(err.value)
+    assert str(err.value).startswith(
+        f"{ep}: translation unit: expected a declared unit of T, 'm' or 'mm' (e.g. "
+        f"--translation-unit mm), found none, and |T| = {t:g} cannot be told apart "
+        f"({t * 1e3:g} mm if in m, {t:g} mm if in mm: neither in the 10-1000 mm"
+    )
+
+
+def test_opencv_unit_mix_up_is_caught(tmp_path: Path):
     c = distorted_calibration()
     ip, ep = write_opencv(c, tmp_path)  # T in mm
-    with pytest.raises(CalibrationError, match="translation unit: expected a declared unit"):
-        load_calibration([ip, ep])
     with pytest.raises(CalibrationError, match=r"extrinsics.yml: T: .*looks like millimetres"):
         load_calibration([ip, ep], translation_unit="m")
 
@@ -93,6 +136,27 @@ def test_ros_pair_loads(tmp_path: Path):
     loaded = load_calibration([lp, rp])
     _same(loaded, c)
     np.testing.assert_allclose(loaded.Q, c.Q, atol=1e-6)
+
+
+def test_ros_pair_given_right_first_is_recognised_as_swapped(tmp_path: Path):
+    c = distorted_calibration()
+    lp, rp = write_ros(c, tmp_path)
+    p03 = float(c.P2[0, 3])  # -fx b of the right camera, the value in right.yaml
+    with pytest.raises(CalibrationError) as err:
+        load_calibration([rp, lp])
+    print(err.value)
+    assert str(err.value) == (
+        f"{lp}: projection_matrix: expected P[0,3] = -fx b with b != 0 in the right camera's "
+        f"file, found 0.0, while {rp} has P[0,3] = {p03:g}: the files look swapped: pass the "
+        "left camera first"
+    )
+    # A right file without a baseline, and none in the left either, is not called a swap.
+    data = yaml.safe_load(rp.read_text())
+    data["projection_matrix"]["data"][3] = 0.0
+    rp.write_text(yaml.safe_dump(data))
+    with pytest.raises(CalibrationError) as err:
+        load_calibration([lp, rp])
+    assert "swapped" not in str(err.value) and "P[0,3] = -fx b with b != 0" in str(err.value)
 
 
 def test_project_yaml_round_trip_and_broken_files(tmp_path: Path):
@@ -159,3 +223,23 @@ def test_default_yaml_perception_section_is_the_dataclass_default():
         load(PerceptionConfig, root / "fishaware/config/default.yaml", "perception")
         == PerceptionConfig()
     )
+
+
+def test_calib_check_states_the_inferred_unit_and_suggests_the_swap(tmp_path: Path, capsys):
+    import re
+
+    from fishaware.cli import main
+
+    ip, ep = write_opencv(_zed_like(0.0652), tmp_path, unit_scale=1.0)  # |T| = 0.0652, no unit
+    assert main(["calib", "check", str(ip), str(ep)]) == 0
+    out = capsys.readouterr().out
+    print(out)
+    assert "translation unit m inferred: |T| = 0.0652 is a 65.2 mm baseline in m" in out
+    assert re.search(r"baseline\s+65\.20 mm", out)
+    (tmp_path / "ros").mkdir()
+    lp, rp = write_ros(distorted_calibration(), tmp_path / "ros")
+    assert main(["calib", "check", str(rp), str(lp)]) == 1
+    err = capsys.readouterr().err
+    print(err)
+    assert err.startswith(f"invalid calibration: {lp}: projection_matrix:")
+    assert err.rstrip().endswith("the files look swapped: pass the left camera first")
