@@ -2,14 +2,21 @@
 
 Without ``--detector`` the recording must carry ``ground_truth.jsonl`` (a rendered recording):
 the ground-truth-driven detector stands in for a model, and the output says so.
+
+Every input (recording, calibration, config, models) is checked before anything is written;
+the results go to a new folder ``<--out>/<date>-<time>_perceive_<pipeline>[_k]``
+(``fishaware.rundir``), so a second run never overwrites or mixes with the first.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
+from datetime import datetime
 from pathlib import Path
 
+from fishaware import rundir
 from fishaware.config import ConfigError, load
 from perception.calib_io import load_calibration
 from perception.calibration import CalibrationError
@@ -17,12 +24,12 @@ from perception.cli_calib import add_calibration_arguments
 from perception.detector import GROUND_TRUTH_FILE, Detector, GroundTruthDetector
 from perception.monodepth import ScaleFit
 from perception.offline import (
+    Recording,
     RecordingWriter,
     SourceError,
-    count_frames,
-    frames_image_folder,
-    frames_side_by_side,
-    frames_two_videos,
+    open_image_folder,
+    open_side_by_side,
+    open_two_videos,
 )
 from perception.onnx_detector import ModelError, OnnxDetector
 from perception.routes import RoutesConfig
@@ -60,7 +67,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config", type=Path, help="YAML with 'perception' and 'perception_routes' sections"
     )
-    parser.add_argument("--out", type=Path, default=Path("perceive_out"), help="output folder")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs"),
+        help="parent of the new run folder <date>-<time>_perceive_<pipeline> (default runs)",
+    )
     parser.add_argument("--fps", type=float, default=25.0, help="frame rate when unknown, Hz")
     parser.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
     parser.add_argument("--no-video", action="store_true", help="skip the annotated video")
@@ -75,6 +87,27 @@ def _source_folder(args: argparse.Namespace) -> Path:
     return Path(args.video if args.video is not None else args.left).parent
 
 
+def open_recording(args: argparse.Namespace) -> Recording:
+    """The recording the flags name, checked (exists, opens, has a first frame)."""
+    if args.video is not None or args.images is not None:
+        if args.right is not None:
+            given = "--video" if args.video is not None else "--images"
+            raise SourceError(f"--right {args.right}: expected only with --left, found {given}")
+        if args.video is not None:
+            return open_side_by_side(args.video)
+        return open_image_folder(args.images)
+    if args.right is None:
+        raise SourceError(f"--left {args.left}: expected --right with the right video, found none")
+    return open_two_videos(args.left, args.right)
+
+
+def _check_numbers(args: argparse.Namespace) -> None:
+    if not args.fps > 0:
+        raise SourceError(f"--fps: expected a frame rate > 0 Hz, found {args.fps}")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise SourceError(f"--max-frames: expected 1 or more, found {args.max_frames}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Process the recording; 0 on success, 1 with one sentence on bad input."""
     from dataclasses import replace
@@ -83,7 +116,15 @@ def run(args: argparse.Namespace) -> int:
 
     last_fit: ScaleFit | None = None
     try:
+        _check_numbers(args)
+        recording = open_recording(args)
         calib = load_calibration(args.calib, args.translation_unit, args.image_size)
+        w, h = recording.image_size_px
+        if (w, h) != (calib.image_width_px, calib.image_height_px):
+            raise SourceError(
+                f"{recording.name}: expected {calib.image_width_px}x{calib.image_height_px} "
+                f"images (the calibration {calib.source}), found {w}x{h}"
+            )
         cfg, routes = PerceptionConfig(), RoutesConfig()
         if args.config is not None:
             cfg = load(PerceptionConfig, args.config, "perception")
@@ -108,61 +149,47 @@ def run(args: argparse.Namespace) -> int:
         else:
             gt = _source_folder(args) / GROUND_TRUTH_FILE
             if not gt.is_file():
-                print(
-                    f"perceive: no --detector given and no {GROUND_TRUTH_FILE} in "
-                    f"{gt.parent}: pass a model, or use a rendered recording",
-                    file=sys.stderr,
+                raise SourceError(
+                    f"{gt}: expected the ground truth of a rendered recording (or pass "
+                    "--detector MODEL.onnx), found no such file"
                 )
-                return 1
             detector = GroundTruthDetector.load(gt, args.gt_box_jitter)
-        if args.left is not None and args.right is None:
-            print("perceive: --left needs --right", file=sys.stderr)
-            return 2
-        if args.video is not None:
-            frames, total = (
-                frames_side_by_side(args.video, args.fps),
-                count_frames("video", args.video),
-            )
-        elif args.left is not None:
-            frames, total = (
-                frames_two_videos(args.left, args.right, args.fps),
-                count_frames("video", args.left),
-            )
-        else:
-            frames, total = (
-                frames_image_folder(args.images, args.fps),
-                count_frames("images", args.images),
-            )
-        print(f"detector: {detector.name}")
-        fit_txt = f" (scale fit to {cfg.mono_fit_from})" if pipeline == "monocular" else ""
-        print(f"pipeline: {pipeline}{fit_txt}; calibration: {calib.source}")
         source = str(args.config) if args.config is not None else "command line"
         perception = Perception(calib, detector, cfg, routes, source)
-        writer = RecordingWriter(args.out, detector.name, pipeline, not args.no_video, args.fps)
-        if args.max_frames is not None and total is not None:
-            total = min(total, args.max_frames)
+    except (CalibrationError, ConfigError, ModelError, ValueError) as exc:  # SourceError too
+        print(f"perceive: {exc}", file=sys.stderr)
+        return 1
+    print(f"detector: {detector.name}")
+    fit_txt = f" (scale fit to {cfg.mono_fit_from})" if pipeline == "monocular" else ""
+    print(f"pipeline: {pipeline}{fit_txt}; calibration: {calib.source}")
+    out = rundir.new_run_dir(args.out, f"perceive_{pipeline}", datetime.now())
+    print(f"run folder: {out}")
+    writer = RecordingWriter(out, detector.name, pipeline, not args.no_video, args.fps)
+    total = recording.frame_count
+    if args.max_frames is not None and total is not None:
+        total = min(total, args.max_frames)
+    try:
+        frames = recording.frames(args.fps)
         for i, frame in enumerate(tqdm(frames, total=total, unit="frame", file=sys.stderr)):
             if args.max_frames is not None and i >= args.max_frames:
                 break
-            if (frame.left.shape[1], frame.left.shape[0]) != (
-                calib.image_width_px,
-                calib.image_height_px,
-            ):
-                print(
-                    f"perceive: frame {i}: expected {calib.image_width_px}x{calib.image_height_px} "
-                    f"images (calibration), found {frame.left.shape[1]}x{frame.left.shape[0]}",
-                    file=sys.stderr,
+            if (frame.left.shape[1], frame.left.shape[0]) != (w, h):
+                raise SourceError(
+                    f"{recording.name}: frame {i}: expected {w}x{h} images like frame 0, "
+                    f"found {frame.left.shape[1]}x{frame.left.shape[0]}"
                 )
-                return 1
             result = perception.step(frame)
             if result.mono is not None:
                 last_fit = result.mono.fit
             writer.add(frame, result)
+    except (SourceError, ModelError) as exc:
         perception.close()
-        s = writer.close()
-    except (CalibrationError, ConfigError, ModelError, SourceError) as exc:
-        print(f"perceive: {exc}", file=sys.stderr)
+        writer.abort()
+        shutil.rmtree(out)  # a folder this run created: nothing of an earlier run is in it
+        print(f"perceive: {exc}; nothing written", file=sys.stderr)
         return 1
+    perception.close()
+    s = writer.close()
     mean, sd = s["min_distance_mean_m"], s["min_distance_sd_m"]
     if last_fit is not None:
         print(
@@ -181,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
         f"rest {s['rest_ms_per_frame']:.1f} ms/frame"
     )
     print(
-        f"wrote {args.out}/observations.csv, closest.csv, summary.json"
+        f"wrote {out}/observations.csv, closest.csv, summary.json"
         + ("" if args.no_video else ", annotated.mp4")
     )
     return 0

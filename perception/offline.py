@@ -2,7 +2,10 @@
 
 Sources: a side-by-side video (the paper's 3840x1200 AVI), two videos (left, right), or an
 image folder with ``left/`` and ``right/`` subfolders (sorted names, optional ``stamps.csv`` with
-one ``index,stamp_s`` row per frame). Without stamps, frame ``i`` is at ``i / fps``.
+one ``index,stamp_s`` row per frame). Without stamps, frame ``i`` is at ``i / fps``. A source is
+checked when it is opened (``open_side_by_side``, ``open_two_videos``, ``open_image_folder``:
+the files exist, open and give a first frame), so a command can refuse bad input before it
+writes anything.
 
 Outputs (``--out DIR``): ``observations.csv`` (one row per fish per frame: position, range,
 covariance, body length, ids), ``closest.csv`` (per-frame closest-fish distance),
@@ -15,7 +18,7 @@ from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -34,11 +37,108 @@ class SourceError(ValueError):
     """A recording that cannot be read: names the path, what was expected and what was found."""
 
 
+@dataclass(frozen=True, slots=True)
+class Recording:
+    """A stereo recording that was checked on opening: it exists, opens and has a first frame.
+
+    Attributes:
+        name: what the user passed (a path, or ``left + right``), for messages.
+        image_size_px: (width, height) of one camera's image, px.
+        frame_count: frames in the recording when cheaply known (None for some codecs).
+    """
+
+    name: str
+    image_size_px: tuple[int, int]
+    frame_count: int | None
+    _frames: Callable[[float], Iterator[StereoFrame]]
+
+    def frames(self, fps: float) -> Iterator[StereoFrame]:
+        """The stereo frames in order; ``fps`` stamps frames when the recording has no rate."""
+        return self._frames(fps)
+
+
 def _open_video(path: Path) -> cv2.VideoCapture:
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise SourceError(f"{path}: expected a readable video, found none (missing or no codec)")
     return cap
+
+
+def _probe_video(path: Path, what: str) -> tuple[NDArray[np.uint8], int | None]:
+    """The first frame and the frame count of a video file, or a ``SourceError`` naming it."""
+    if not path.is_file():
+        found = "a folder" if path.is_dir() else "no such file"
+        raise SourceError(f"{path}: expected {what}, found {found}")
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            raise SourceError(f"{path}: expected {what}, found a file OpenCV cannot open as video")
+        ok, img = cap.read()
+        if not ok or img is None:
+            raise SourceError(f"{path}: expected {what} with at least one frame, found none")
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    finally:
+        cap.release()
+    return np.asarray(img, np.uint8), (n if n > 0 else None)
+
+
+def open_side_by_side(path: str | Path) -> Recording:
+    """A side-by-side stereo video (left half, right half), checked."""
+    p = Path(path)
+    first, n = _probe_video(p, "a side-by-side stereo video (left | right)")
+    if first.shape[1] % 2:
+        raise SourceError(
+            f"{p}: expected a side-by-side pair (even frame width), found width {first.shape[1]}"
+        )
+    return Recording(
+        str(p),
+        (first.shape[1] // 2, first.shape[0]),
+        n,
+        lambda fps: frames_side_by_side(p, fps),
+    )
+
+
+def open_two_videos(left: str | Path, right: str | Path) -> Recording:
+    """Synchronised left and right videos, checked (same image size; stops at the shorter)."""
+    lp, rp = Path(left), Path(right)
+    fl, nl = _probe_video(lp, "the left camera's video (--left)")
+    fr, nr = _probe_video(rp, "the right camera's video (--right)")
+    if fl.shape[:2] != fr.shape[:2]:
+        raise SourceError(
+            f"{rp}: expected {fl.shape[1]}x{fl.shape[0]} frames like {lp}, "
+            f"found {fr.shape[1]}x{fr.shape[0]}"
+        )
+    n = None if nl is None or nr is None else min(nl, nr)
+    return Recording(
+        f"{lp} + {rp}", (fl.shape[1], fl.shape[0]), n, lambda fps: frames_two_videos(lp, rp, fps)
+    )
+
+
+def open_image_folder(folder: str | Path) -> Recording:
+    """An image folder with ``left/`` and ``right/`` (paired by sorted name), checked."""
+    d = Path(folder)
+    if not d.is_dir():
+        found = "a file" if d.exists() else "no such folder"
+        raise SourceError(f"{d}: expected a folder with left/ and right/ images, found {found}")
+    lefts, rights = d / "left", d / "right"
+    for sub in (lefts, rights):
+        if not sub.is_dir():
+            raise SourceError(f"{sub}: expected a subfolder of images, found no such folder")
+    lp, rp = _images(lefts), _images(rights)
+    if len(lp) != len(rp) or not lp:
+        raise SourceError(
+            f"{d}: expected as many left as right images (>0), found {len(lp)} and {len(rp)}"
+        )
+    il, ir = _read_pair(lp[0], rp[0])
+    if il.shape[:2] != ir.shape[:2]:
+        raise SourceError(
+            f"{rp[0]}: expected {il.shape[1]}x{il.shape[0]} like {lp[0]}, "
+            f"found {ir.shape[1]}x{ir.shape[0]}"
+        )
+    _stamps(d)  # a malformed stamps.csv is refused here, not halfway through
+    return Recording(
+        str(d), (il.shape[1], il.shape[0]), len(lp), lambda fps: frames_image_folder(d, fps)
+    )
 
 
 def frames_side_by_side(path: str | Path, fps: float) -> Iterator[StereoFrame]:
@@ -82,6 +182,31 @@ def _images(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
 
 
+def _read_pair(a: Path, b: Path) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    il, ir = cv2.imread(str(a), cv2.IMREAD_COLOR), cv2.imread(str(b), cv2.IMREAD_COLOR)
+    if il is None or ir is None:
+        raise SourceError(f"{a if il is None else b}: expected an image, found unreadable data")
+    return np.asarray(il, np.uint8), np.asarray(ir, np.uint8)
+
+
+def _stamps(folder: Path) -> dict[int, float]:
+    """``stamps.csv`` (``index,stamp_s`` rows) of an image folder; empty when there is none."""
+    sp = folder / "stamps.csv"
+    stamps: dict[int, float] = {}
+    if not sp.is_file():
+        return stamps
+    with sp.open(encoding="utf-8") as fh:
+        for k, row in enumerate(csv.DictReader(fh)):
+            try:
+                stamps[int(row["index"])] = float(row["stamp_s"])
+            except (KeyError, TypeError, ValueError):
+                raise SourceError(
+                    f"{sp}: row {k + 2}: expected columns index,stamp_s with numbers, "
+                    f"found {dict(row)}"
+                ) from None
+    return stamps
+
+
 def frames_image_folder(folder: str | Path, fps: float) -> Iterator[StereoFrame]:
     """Stereo frames from ``DIR/left`` and ``DIR/right`` (paired by sorted order)."""
     d = Path(folder)
@@ -93,29 +218,10 @@ def frames_image_folder(folder: str | Path, fps: float) -> Iterator[StereoFrame]
         raise SourceError(
             f"{d}: expected as many left as right images (>0), found {len(lp)} and {len(rp)}"
         )
-    stamps: dict[int, float] = {}
-    sp = d / "stamps.csv"
-    if sp.is_file():
-        with sp.open(encoding="utf-8") as fh:
-            for row in csv.DictReader(fh):
-                stamps[int(row["index"])] = float(row["stamp_s"])
+    stamps = _stamps(d)
     for i, (a, b) in enumerate(zip(lp, rp, strict=True)):
-        il, ir = cv2.imread(str(a), cv2.IMREAD_COLOR), cv2.imread(str(b), cv2.IMREAD_COLOR)
-        if il is None or ir is None:
-            raise SourceError(f"{a if il is None else b}: expected an image, found unreadable data")
-        yield StereoFrame(
-            stamps.get(i, i / fps), np.asarray(il, np.uint8), np.asarray(ir, np.uint8), i
-        )
-
-
-def count_frames(kind: str, path: Path) -> int | None:
-    """Number of frames for the progress bar, when cheaply known."""
-    if kind == "images":
-        return len(_images(path / "left")) if (path / "left").is_dir() else None
-    cap = cv2.VideoCapture(str(path))
-    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
-    cap.release()
-    return n or None
+        il, ir = _read_pair(a, b)
+        yield StereoFrame(stamps.get(i, i / fps), il, ir, i)
 
 
 OBS_FIELDS = (
@@ -146,11 +252,12 @@ class RecordingWriter:
     rest_s: float = 0.0
 
     def __post_init__(self) -> None:
+        # Exclusive creation ("x"): a writer never replaces an earlier run's files.
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self._obs = (self.out_dir / "observations.csv").open("w", newline="", encoding="utf-8")
+        self._obs = (self.out_dir / "observations.csv").open("x", newline="", encoding="utf-8")
         self._obs_csv = csv.writer(self._obs)
         self._obs_csv.writerow(OBS_FIELDS)
-        self._closest = (self.out_dir / "closest.csv").open("w", newline="", encoding="utf-8")
+        self._closest = (self.out_dir / "closest.csv").open("x", newline="", encoding="utf-8")
         self._closest_csv = csv.writer(self._closest)
         self._closest_csv.writerow(("frame", "stamp_s", "n_fish", "min_range_m"))
 
@@ -186,13 +293,20 @@ class RecordingWriter:
                 )
             self._writer.write(img)
 
-    def close(self) -> dict[str, Any]:
-        """Flush the files and write ``summary.json``; returns the summary."""
+    def _close_files(self) -> None:
         for fh in (self._obs, self._closest):
             if fh is not None:
                 fh.close()
         if self._writer is not None:
             self._writer.release()
+
+    def abort(self) -> None:
+        """Close the files without a summary (the caller discards the folder)."""
+        self._close_files()
+
+    def close(self) -> dict[str, Any]:
+        """Flush the files and write ``summary.json``; returns the summary."""
+        self._close_files()
         mins = np.asarray(self.min_range_m)
         summary = {
             "detector": self.detector_name,
@@ -205,7 +319,8 @@ class RecordingWriter:
             "detector_ms_per_frame": 1e3 * self.detect_s / max(self.frames, 1),
             "rest_ms_per_frame": 1e3 * self.rest_s / max(self.frames, 1),
         }
-        (self.out_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+        with (self.out_dir / "summary.json").open("x", encoding="utf-8") as fh:
+            fh.write(json.dumps(summary, indent=2))
         return summary
 
 

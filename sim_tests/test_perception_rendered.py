@@ -136,6 +136,7 @@ def test_perceive_cli_on_a_rendered_recording(tmp_path: Path, capsys):
     print(text)
     assert rc == 0
     assert "ground-truth boxes (rendered recording; no detector model)" in text
+    (out,) = out.iterdir()  # the run's own new folder under --out
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] == 4 and summary["fish_observations"] > 10
     rows = (out / "observations.csv").read_text().splitlines()
@@ -198,7 +199,8 @@ def test_perceive_reads_a_side_by_side_video_and_rejects_a_bad_model(tmp_path: P
     out = capsys.readouterr().out
     print(out)
     assert rc == 0 and "frames 3" in out and "ground-truth boxes" in out
-    summary = json.loads((tmp_path / "o1" / "summary.json").read_text())
+    (run,) = (tmp_path / "o1").iterdir()  # the run's own new folder under --out
+    summary = json.loads((run / "summary.json").read_text())
     assert summary["pipeline"] == "bbox_depth" and summary["fish_observations"] >= 6
     # A model whose output is not an Ultralytics layout: one sentence naming file and shapes.
     bad = tmp_path / "bad.onnx"

@@ -236,6 +236,7 @@ def test_perceive_runs_the_feature_route(tmp_path, capsys):
     rc = main([*argv, "--pipeline", "feature", "--out", str(out), "--no-video"])
     print(capsys.readouterr().out)
     assert rc == 0
-    s = json.loads((out / "summary.json").read_text())
+    (run,) = out.iterdir()  # the run's own new folder under --out
+    s = json.loads((run / "summary.json").read_text())
     print(s)
     assert s["fish_observations"] >= 10

@@ -224,14 +224,15 @@ def test_perceive_cli_monocular_pipeline(tmp_path, depth_onnx, capsys):
     assert rc == 0, text
     assert "pipeline: monocular (scale fit to segment_depth)" in text
     assert "monocular scale fit: ok" in text
-    summary = json.loads((out / "summary.json").read_text())
+    (run,) = out.iterdir()  # the run's own new folder under --out
+    summary = json.loads((run / "summary.json").read_text())
     assert summary["pipeline"] == "monocular" and summary["frames"] == 2
     gt = {}
     for line in (rec / "ground_truth.jsonl").read_text().splitlines():
         g = json.loads(line)
         fp = g["fin_position_m"]
         gt[int(g["index"])] = dict(zip(fp["fish_id"], fp["xyz"], strict=True))
-    with (out / "observations.csv").open() as fh:
+    with (run / "observations.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     rel = np.array(
         [
