@@ -81,7 +81,8 @@ class Decision:
         mode: the controller's mode after this tick.
         reason: one line for the log and the status topic.
         plan: the planner's result this tick (None when not engaged or no telemetry).
-        state: the state estimate the tick used (None: no telemetry).
+        state: the state estimate the tick used: the telemetry, with dead-reckoned north/east
+            when the autopilot has no position (None: no telemetry).
         n_tracks: fish tracks after this tick.
         n_observation_frames: observation frames folded in this tick.
         perception_latency_s: ``now_s`` minus the newest frame's stamp (NaN: no frame).
@@ -190,7 +191,7 @@ class Controller:
         self.counters.ticks += 1
         raw = inputs.telemetry
         state = None if raw is None else self._estimate(raw, now_s)
-        self.drift.update(now_s, state, self._in_force)
+        self.drift.update(now_s, raw, self._in_force)
         if state is not None and np.isfinite(state.attitude_stamp_s):
             # the pose is the attitude's (position and depth stream at the same rate)
             self.poses.add(state.attitude_stamp_s, state.pose)
@@ -223,7 +224,7 @@ class Controller:
             if not plan.ok:
                 self.counters.planner_fallbacks += 1
         verdict = self.supervisor.decide(
-            now_s, state, self.last_observation_s, plan is None or plan.ok, complete
+            now_s, raw, self.last_observation_s, plan is None or plan.ok, complete
         )
         kind, cmd = self._command(verdict, plan, now_s, state)
         self._proposed = cmd if kind != CommandKind.STOP else None
@@ -272,7 +273,12 @@ class Controller:
 
     # -------------------------------------------------------------------------- estimate
     def _estimate(self, state: VehicleState, now_s: float) -> VehicleState:
-        """Telemetry, or telemetry with dead-reckoned north/east when there is no position."""
+        """Telemetry, or telemetry with dead-reckoned north/east when there is no position.
+
+        The dead-reckoned estimate is a position estimate for the tracker and the planner
+        (``position_valid`` True); the supervisor and the drift observer judge the telemetry
+        itself (the autopilot's own position, its stamps).
+        """
         if state.position_valid:
             self._dr_north_east = state.position_m[:2].copy()
             self._dr_last_s = now_s
@@ -295,7 +301,7 @@ class Controller:
             Frame.BODY_FRD,
         )
         vel = np.array([*(self._dr_velocity()), state.velocity_m_s[2]])
-        return dataclasses.replace(state, pose=pose, velocity_m_s=vel, position_valid=False)
+        return dataclasses.replace(state, pose=pose, velocity_m_s=vel, position_valid=True)
 
     def _dr_velocity(self) -> FloatArray:
         v = self._in_force

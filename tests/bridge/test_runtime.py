@@ -201,8 +201,12 @@ def test_dead_reckoning_without_position_estimate_still_avoids_fish():
         path.append(link.vehicle.position_m.copy())
     d = np.linalg.norm(np.array(path) - np.array(fish[0]), axis=1)
     clearance_bl = (d.min() - VehicleBodyConfig().hull_radius_m) / 0.44
-    print(f"dead reckoning: min clearance {clearance_bl:.2f} BL")
+    north = link.vehicle.position_m[0]
+    print(f"dead reckoning: min clearance {clearance_bl:.2f} BL, flew {north:.2f} m north")
     assert clearance_bl >= 1.0
+    # it flies the mission on its own setpoints (a planner that refused the dead-reckoned
+    # estimate held the vehicle at the start, and this test passed on a vehicle that never moved)
+    assert north > 8.0
 
 
 def _drift_run(observe: bool, current=(0.06, -0.04, 0.0), seconds=40.0):
