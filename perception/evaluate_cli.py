@@ -1,7 +1,10 @@
 """``fishaware evaluate``: several pipelines on the same recordings, and the paper's tables.
 
 Every pipeline sees the same detections and 2D track ids (one detector and one ByteTrack per
-case, as in the paper), so their differences are the depth routes' alone. Written to ``--out``:
+case, as in the paper), so their differences are the depth routes' alone. Every case's
+recording, calibration and detector are checked before the first frame is processed, and the
+files go to a new folder ``<--out>/<date>-<time>_evaluate[_k]`` (``fishaware.rundir``), made
+only once every case has run, so nothing of an earlier run is ever overwritten or mixed in:
 
 - ``table2_cases.csv``: per case and pipeline, mean +- sd of the per-frame closest-fish distance
   (and the reference, when ``--reference`` gives one); ``table2_mae.csv``: per pipeline, MAE over
@@ -14,7 +17,8 @@ case, as in the paper), so their differences are the depth routes' alone. Writte
 - ``figure6_trajectory.csv`` / ``.png``: one fish's trajectory (X-Y and Z vs t), raw and
   Savitzky-Golay smoothed, per pipeline;
 - on rendered recordings (``ground_truth.jsonl``): ``ground_truth_errors.csv``, each
-  pipeline's range errors by band, its closest-distance error and its match rate;
+  pipeline's range errors by band, its closest-distance error and its match rate of the fins
+  visible in both images;
 - ``summary.json`` (everything above, plus ms per frame of each pipeline) and ``report.md``.
 
 A case is ``NAME=PATH``: PATH an image folder (``left/``, ``right/``, optional ``stamps.csv``,
@@ -30,22 +34,28 @@ import csv
 import dataclasses
 import sys
 import time
-from collections.abc import Iterator
+from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 
+from fishaware import rundir
 from fishaware.config import ConfigError, load
 from fishaware.frames import Frame
 from fishaware.types import Detections, FishObservations, StereoFrame
 from perception.calibration import CalibrationError, StereoCalibration
+from perception.cli_calib import add_calibration_arguments
+from perception.detector import GROUND_TRUTH_FILE, Detector, GroundTruthDetector
 from perception.evaluate_report import (
     CaseRun,
     PipelineRun,
     ReportOptions,
     report_markdown,
+    summarize,
     write_outputs,
 )
+from perception.offline import Recording, SourceError, open_image_folder, open_side_by_side
 from perception.onnx_detector import ModelError
 from perception.routes import RoutesConfig, make_segmenter, make_stereo_route
 
@@ -67,9 +77,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"comma-separated, from {', '.join(PIPELINES)} (mono needs --mono-model)",
     )
     parser.add_argument("--calib", nargs="+", help="calibration file(s); default PATH/calib.yaml")
-    parser.add_argument(
-        "--translation-unit", choices=("m", "mm"), default=None, help="unit of T in the file"
-    )
+    add_calibration_arguments(parser)
     parser.add_argument("--detector", type=Path, help="Ultralytics ONNX model (else ground truth)")
     parser.add_argument("--gt-box-jitter", type=float, default=0.03, help="ground-truth box noise")
     parser.add_argument(
@@ -96,7 +104,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--savgol-order", type=int, default=2, help="smoothing polynomial order")
     parser.add_argument("--fps", type=float, default=25.0, help="frame rate when unknown, Hz")
     parser.add_argument("--max-frames", type=int, default=None, help="frames per case at most")
-    parser.add_argument("--out", type=Path, default=Path("evaluate_out"), help="output folder")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs"),
+        help="parent of the new run folder <date>-<time>_evaluate (default runs)",
+    )
 
 
 def _parse_cases(items: list[str]) -> list[tuple[str, Path]]:
@@ -112,10 +125,8 @@ def _parse_cases(items: list[str]) -> list[tuple[str, Path]]:
     return out
 
 
-def _frames(path: Path, fps: float) -> Iterator[StereoFrame]:
-    from perception.offline import frames_image_folder, frames_side_by_side
-
-    return frames_image_folder(path, fps) if path.is_dir() else frames_side_by_side(path, fps)
+def _open_recording(path: Path) -> Recording:
+    return open_image_folder(path) if path.is_dir() else open_side_by_side(path)
 
 
 def _calibration(path: Path, args: argparse.Namespace) -> StereoCalibration:
@@ -127,7 +138,7 @@ def _calibration(path: Path, args: argparse.Namespace) -> StereoCalibration:
         if not cand.is_file():
             raise CalibrationError(str(cand), "calibration", "a calib.yaml or --calib", "none")
         files = [str(cand)]
-    return load_calibration(files, args.translation_unit, None)
+    return load_calibration(files, args.translation_unit, args.image_size)
 
 
 def routes_config(args: argparse.Namespace) -> RoutesConfig:
@@ -202,31 +213,58 @@ class _Routes:
         return out
 
 
-def run_case(
-    name: str, path: Path, args: argparse.Namespace, pipelines: list[str]
-) -> tuple[CaseRun, str]:
-    """Detect and track once, run every pipeline on every frame of one case."""
-    from perception.bytetrack import ByteTracker
-    from perception.detector import GROUND_TRUTH_FILE, Detector, GroundTruthDetector
+@dataclass(frozen=True, slots=True)
+class CaseInput:
+    """One case, checked: its recording opens, its calibration loads and fits its images."""
 
+    name: str
+    path: Path
+    recording: Recording
+    calib: StereoCalibration
+    gt: GroundTruthDetector | None
+
+
+def check_case(name: str, path: Path, args: argparse.Namespace) -> CaseInput:
+    """Open a case's recording, calibration and ground truth; one sentence on what is wrong."""
+    recording = _open_recording(path)
     calib = _calibration(path, args)
-    detector: Detector
-    gt: GroundTruthDetector | None = None
+    w, h = recording.image_size_px
+    if (w, h) != (calib.image_width_px, calib.image_height_px):
+        raise SourceError(
+            f"--case {name}: {recording.name}: expected {calib.image_width_px}x"
+            f"{calib.image_height_px} images (the calibration {calib.source}), found {w}x{h}"
+        )
     folder = path if path.is_dir() else path.parent
+    gt = None
     if (folder / GROUND_TRUTH_FILE).is_file():
         gt = GroundTruthDetector.load(folder, args.gt_box_jitter)
-    if args.detector is not None:
-        from perception.onnx_detector import OnnxDetector
-
-        detector = OnnxDetector(args.detector)
-    elif gt is not None:
-        detector = gt
-    else:
+    elif args.detector is None:
         raise ValueError(f"--case {name}: expected --detector or a {GROUND_TRUTH_FILE} in {folder}")
-    routes = _Routes(calib, pipelines, routes_config(args), args.mono_fit_from)
+    return CaseInput(name, path, recording, calib, gt)
+
+
+def run_case(
+    case_in: CaseInput,
+    detector: Detector,
+    args: argparse.Namespace,
+    pipelines: list[str],
+    routes_cfg: RoutesConfig,
+) -> CaseRun:
+    """Detect and track once, run every pipeline on every frame of one case (progress bar)."""
+    from tqdm import tqdm
+
+    from perception.bytetrack import ByteTracker
+
+    routes = _Routes(case_in.calib, pipelines, routes_cfg, args.mono_fit_from)
     tracker = ByteTracker()
-    case = CaseRun(name, runs={p: PipelineRun() for p in pipelines})
-    for i, frame in enumerate(_frames(path, args.fps)):
+    gt = case_in.gt
+    case = CaseRun(case_in.name, runs={p: PipelineRun() for p in pipelines})
+    total = case_in.recording.frame_count
+    if args.max_frames is not None:
+        total = args.max_frames if total is None else min(total, args.max_frames)
+    frames = case_in.recording.frames(args.fps)
+    bar = tqdm(frames, total=total, unit="frame", desc=f"case {case_in.name}", file=sys.stderr)
+    for i, frame in enumerate(bar):
         if args.max_frames is not None and i >= args.max_frames:
             break
         left = detector.detect(frame.left, frame.stamp_s, Frame.CAM_LEFT_OPTICAL)
@@ -246,8 +284,14 @@ def run_case(
             case.gt_fin_m.append(
                 {int(k): np.asarray(v) for k, v in zip(fp["fish_id"], fp["xyz"], strict=True)}
             )
-            case.gt_visible.append(set(int(k) for k in rec.get("left", {}).get("fish_id", [])))
-    return case, detector.name
+            seen = {
+                side: set(int(k) for k in rec.get(side, {}).get("fish_id", []))
+                for side in ("left", "right")
+            }
+            case.gt_visible.append(seen["left"])
+            case.gt_visible_both.append(seen["left"] & seen["right"])
+    bar.close()
+    return case
 
 
 def _read_reference(path: Path) -> dict[str, float]:
@@ -267,20 +311,40 @@ def _read_reference(path: Path) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Evaluate; 0 on success, 1 with one sentence on bad input."""
+    """Evaluate; 0 on success, 1 with one sentence on bad input (and then no folder made)."""
     try:
         pipelines = [p.strip() for p in args.pipelines.split(",") if p.strip()]
         bad = [p for p in pipelines if p not in PIPELINES]
         if bad or not pipelines:
             raise ValueError(f"--pipelines: expected some of {', '.join(PIPELINES)}, found {bad}")
-        cases_in = _parse_cases(args.case)
+        if args.max_frames is not None and args.max_frames < 1:
+            raise ValueError(f"--max-frames: expected 1 or more, found {args.max_frames}")
+        routes_cfg = routes_config(args)
+        inputs = [check_case(name, path, args) for name, path in _parse_cases(args.case)]
+        names = [c.name for c in inputs]
+        for flag, wanted in (("--ranking-case", args.ranking_case),
+                             ("--trajectory-case", args.trajectory_case)):  # fmt: skip
+            if wanted is not None and wanted not in names:
+                raise ValueError(f"{flag}: expected one of the cases {names}, found {wanted!r}")
         ref = _read_reference(args.reference) if args.reference is not None else {}
+        model: Detector | None = None
+        if args.detector is not None:
+            from perception.onnx_detector import OnnxDetector
+
+            model = OnnxDetector(args.detector)
         cases: list[CaseRun] = []
         detector_name = ""
-        for name, path in cases_in:
-            c, detector_name = run_case(name, path, args, pipelines)
-            cases.append(c)
-            print(f"case {name}: {len(c.frame_stamps_s)} frames, {c.left_detections} detections")
+        for c in inputs:
+            det: Detector | None = model if model is not None else c.gt
+            if det is None:  # check_case refuses such a case; kept for the type checker
+                raise ValueError(f"--case {c.name}: expected --detector or a {GROUND_TRUTH_FILE}")
+            detector_name = det.name
+            run_c = run_case(c, det, args, pipelines, routes_cfg)
+            cases.append(run_c)
+            print(
+                f"case {c.name}: {len(run_c.frame_stamps_s)} frames, "
+                f"{run_c.left_detections} detections"
+            )
         opts = ReportOptions(
             args.ranking_case,
             args.ranking_frame,
@@ -289,10 +353,12 @@ def run(args: argparse.Namespace) -> int:
             args.savgol_window,
             args.savgol_order,
         )
-        s = write_outputs(args.out, cases, pipelines, ref, opts, detector_name)
+        s = summarize(cases, pipelines, ref, opts, detector_name)
+        out = rundir.new_run_dir(args.out, "evaluate", datetime.now())
+        write_outputs(out, cases, pipelines, ref, s)
     except (CalibrationError, ConfigError, ModelError, ValueError, OSError) as exc:
         print(f"evaluate: {exc}", file=sys.stderr)
         return 1
     sys.stdout.write(report_markdown(s, pipelines))
-    print(f"wrote {args.out}/")
+    print(f"wrote {out}/")
     return 0

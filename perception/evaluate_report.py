@@ -1,8 +1,9 @@
 """The tables, plots and summary that ``fishaware evaluate`` writes, from per-frame observations.
 
 ``CaseRun`` holds what one case produced (per pipeline, the observations of every frame; on
-rendered recordings, the ground truth); ``write_outputs`` turns a list of them into the files
-listed in ``perception.evaluate_cli`` with the arithmetic of ``perception.evaluate``.
+rendered recordings, the ground truth); ``summarize`` turns a list of them into the numbers,
+with the arithmetic of ``perception.evaluate``, and ``write_outputs`` writes the files listed in
+``perception.evaluate_cli``.
 """
 
 from __future__ import annotations
@@ -47,10 +48,11 @@ class CaseRun:
     runs: dict[str, PipelineRun] = field(default_factory=dict)
     gt_fin_m: list[dict[int, np.ndarray]] = field(default_factory=list)
     gt_visible: list[set[int]] = field(default_factory=list)
+    gt_visible_both: list[set[int]] = field(default_factory=list)
 
 
 def _write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
-    with path.open("w", newline="", encoding="utf-8") as fh:
+    with path.open("x", newline="", encoding="utf-8") as fh:  # never over an earlier run
         w = csv.writer(fh)
         w.writerow(header)
         for r in rows:
@@ -160,20 +162,32 @@ def _trajectory(
     return out
 
 
+OFF_M = 0.3
+OFF_REL = 0.15
+
+
 def _gt_errors(cases: list[CaseRun], pipelines: list[str]) -> dict[str, Any]:
+    """Per pipeline: match rate of the fins visible in both images, range errors, closest error.
+
+    The match rate's denominator is the fins that the ground truth lists in both images of a
+    frame (a rendered recording lists every fin at least 30 % unoccluded, so fins 30-50 %
+    occluded count); a fin counts as matched when the pipeline made an observation of it.
+    Range errors are over every observation of a fin with known ground truth; ``off_fraction``
+    is the share of them off by more than ``OFF_M`` m or ``OFF_REL`` of the range.
+    """
     out: dict[str, Any] = {}
     for p in pipelines:
         rng, err, closest_err = [], [], []
         visible = matched = 0
         for c in cases:
             for k, o in enumerate(c.runs[p].frames):
-                gtf, vis = c.gt_fin_m[k], c.gt_visible[k]
-                visible += len(vis)
+                gtf, vis, both = c.gt_fin_m[k], c.gt_visible[k], c.gt_visible_both[k]
+                visible += len(both)
                 if o.gt_fish_id is None:
                     continue
+                matched += len(both.intersection(int(f) for f in o.gt_fish_id))
                 for fid, pos in zip(o.gt_fish_id, o.position_m, strict=True):
-                    if int(fid) in gtf and int(fid) in vis:
-                        matched += 1
+                    if int(fid) in gtf:
                         g = float(np.linalg.norm(gtf[int(fid)]))
                         rng.append(g)
                         err.append(float(np.linalg.norm(pos)) - g)
@@ -192,10 +206,13 @@ def _gt_errors(cases: list[CaseRun], pipelines: list[str]) -> dict[str, Any]:
                 else float("nan"),
             }
         ce = np.abs(np.asarray(closest_err))
+        off = (np.abs(e) > OFF_M) | (np.abs(e) > OFF_REL * r)
         out[p] = {
-            "visible_fins": visible,
+            "visible_in_both_fins": visible,
             "matched_fins": matched,
-            "match_rate": matched / visible if visible else float("nan"),
+            "match_rate_of_visible_in_both": matched / visible if visible else float("nan"),
+            "observations": len(r),
+            "off_fraction": float(off.mean()) if len(r) else float("nan"),
             "median_abs_rel_error": float(np.median(np.abs(e) / r)) if len(r) else float("nan"),
             "p90_abs_rel_error": float(np.percentile(np.abs(e) / r, 90))
             if len(r)
@@ -280,16 +297,18 @@ class ReportOptions:
     savgol_order: int = 2
 
 
-def write_outputs(
-    out: Path,
+def summarize(
     cases: list[CaseRun],
     pipelines: list[str],
     ref: dict[str, float],
     opts: ReportOptions,
     detector_name: str,
 ) -> dict[str, Any]:
-    """All tables, plots, ``summary.json`` and ``report.md``; returns the summary."""
-    out.mkdir(parents=True, exist_ok=True)
+    """Everything ``write_outputs`` writes, as one dictionary (``summary.json``'s content).
+
+    Raises:
+        ValueError: a ranking/trajectory case or frame that the cases do not have.
+    """
     by_name = {c.name: c for c in cases}
     rcase = by_name.get(opts.ranking_case or cases[0].name)
     tcase = by_name.get(opts.trajectory_case or cases[0].name)
@@ -314,6 +333,17 @@ def write_outputs(
     }
     if all(c.gt_fin_m for c in cases):
         s["ground_truth"] = _gt_errors(cases, pipelines)
+    return s
+
+
+def write_outputs(
+    out: Path, cases: list[CaseRun], pipelines: list[str], ref: dict[str, float], s: dict[str, Any]
+) -> None:
+    """All tables, plots, ``summary.json`` and ``report.md`` of summary ``s`` into ``out``.
+
+    ``out`` is a new folder (``fishaware.rundir``); every file is created exclusively, so an
+    earlier run's files are never written over.
+    """
     t2 = s["table2"]
     _write_csv(
         out / "table2_cases.csv",
@@ -367,20 +397,23 @@ def write_outputs(
         g = s["ground_truth"]
         _write_csv(
             out / "ground_truth_errors.csv",
-            ["pipeline", "visible_fins", "matched_fins", "match_rate", "median_abs_rel_error",
-             "p90_abs_rel_error", "closest_mae_m"]
+            ["pipeline", "visible_in_both_fins", "matched_fins", "match_rate_of_visible_in_both",
+             "observations", "off_fraction", "median_abs_rel_error", "p90_abs_rel_error",
+             "closest_mae_m"]
             + [f"median_abs_rel_error_{b}m" for b in g[pipelines[0]]["bands"]],
             [
-                [p, v["visible_fins"], v["matched_fins"], v["match_rate"],
+                [p, v["visible_in_both_fins"], v["matched_fins"],
+                 v["match_rate_of_visible_in_both"], v["observations"], v["off_fraction"],
                  v["median_abs_rel_error"], v["p90_abs_rel_error"], v["closest_mae_m"]]
                 + [b["median_abs_rel_error"] for b in v["bands"].values()]
                 for p, v in g.items()
             ],
         )  # fmt: skip
     _plots(out, cases, pipelines, s)
-    (out / "summary.json").write_text(json.dumps(s, indent=1, default=float), encoding="utf-8")
-    (out / "report.md").write_text(report_markdown(s, pipelines), encoding="utf-8")
-    return s
+    with (out / "summary.json").open("x", encoding="utf-8") as fh:
+        fh.write(json.dumps(s, indent=1, default=float))
+    with (out / "report.md").open("x", encoding="utf-8") as fh:
+        fh.write(report_markdown(s, pipelines))
 
 
 def report_markdown(s: dict[str, Any], pipelines: list[str]) -> str:
@@ -419,8 +452,11 @@ def report_markdown(s: dict[str, Any], pipelines: list[str]) -> str:
         lines += ["", "## Against ground truth (rendered)", ""]
         for p, v in s["ground_truth"].items():
             lines.append(
-                f"- {p}: match rate {_fmt(v['match_rate'])}, median |range error| "
-                f"{_fmt(100 * v['median_abs_rel_error'])} %, closest-distance MAE "
+                f"- {p}: matched {v['matched_fins']} of {v['visible_in_both_fins']} fins "
+                f"visible in both images ({_fmt(100 * v['match_rate_of_visible_in_both'])} %), "
+                f"median |range error| {_fmt(100 * v['median_abs_rel_error'])} %, "
+                f"{_fmt(100 * v['off_fraction'])} % of {v['observations']} observations off by "
+                f"more than {OFF_M:g} m or {100 * OFF_REL:g} %, closest-distance MAE "
                 f"{_fmt(v['closest_mae_m'])} m"
             )
     return "\n".join(lines) + "\n"

@@ -137,9 +137,14 @@ def test_evaluate_command_writes_every_table_and_plot(rendered_cases, capsys):
             "5",
         ]
     )
-    text = capsys.readouterr().out
+    cap = capsys.readouterr()
+    text = cap.out
     print(text)
     assert rc == 0
+    # Progress on stderr, one bar per case with its frame count.
+    assert "case A: 100%" in cap.err and "6/6" in cap.err and "case B: 100%" in cap.err
+    (out,) = out.iterdir()  # the run's own new folder under --out
+    assert out.name.endswith("_evaluate")
     for f in (
         "table2_cases.csv",
         "table2_mae.csv",
@@ -174,23 +179,154 @@ def test_evaluate_command_writes_every_table_and_plot(rendered_cases, capsys):
     assert len(traj["t_s"]) >= 4
     g = s["ground_truth"]
     for p in ("segment_depth", "bbox_depth", "feature"):
-        print(p, g[p]["match_rate"], g[p]["median_abs_rel_error"])
-        assert g[p]["match_rate"] > 0.6
+        print(p, g[p]["match_rate_of_visible_in_both"], g[p]["median_abs_rel_error"])
+        assert g[p]["match_rate_of_visible_in_both"] > 0.6
         assert g[p]["median_abs_rel_error"] < 0.05
 
 
-def test_evaluate_reports_bad_input(rendered_cases, capsys, tmp_path):
+def test_evaluate_reports_bad_input_and_writes_nothing(rendered_cases, capsys, tmp_path):
     _, paths, _, _ = rendered_cases
     bad = tmp_path / "ref.csv"
     bad.write_text("case,reference_m\nA,far\n", encoding="utf-8")
-    rc = main(["evaluate", "--case", f"A={paths['A']}", "--reference", str(bad)])
+    out = tmp_path / "out"
+    a = ["evaluate", "--out", str(out), "--case", f"A={paths['A']}"]
+    rc = main([*a, "--reference", str(bad)])
     err = capsys.readouterr().err
     print(err)
     assert rc == 1 and "reference_m: expected a number, found 'far'" in err
-    rc = main(["evaluate", "--case", f"A={paths['A']}", "--pipelines", "mono"])
+    rc = main([*a, "--pipelines", "mono"])
     assert rc == 1 and "--mono-model" in capsys.readouterr().err
-    rc = main(["evaluate", "--case", f"A={tmp_path / 'nope'}"])
+    rc = main([*a, "--case", f"B={tmp_path / 'nope'}"])
     assert rc == 1 and "found nothing" in capsys.readouterr().err
+    # A broken second case is refused before the first one is processed.
+    empty = tmp_path / "empty"
+    (empty / "left").mkdir(parents=True)
+    (empty / "right").mkdir()
+    rc = main([*a, "--case", f"B={empty}"])
+    cap = capsys.readouterr()
+    assert cap.err == (
+        f"evaluate: {empty}: expected as many left as right images (>0), found 0 and 0\n"
+    )
+    assert rc == 1 and "case A" not in cap.out
+    rc = main([*a, "--ranking-case", "C"])
+    assert rc == 1
+    assert "--ranking-case: expected one of the cases ['A'], found 'C'" in capsys.readouterr().err
+    rc = main([*a, "--ranking-frame", "99"])  # known only once the frames are counted
+    assert rc == 1 and "--ranking-frame: expected 0..5, found 99" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_two_evaluations_with_one_out_get_two_intact_folders(rendered_cases, capsys, tmp_path):
+    _, paths, ref, _ = rendered_cases
+    out = tmp_path / "out"
+    a = ["evaluate", "--out", str(out), "--case", f"A={paths['A']}", "--pipelines", "bbox_depth"]
+    assert main([*a, "--reference", str(ref), "--max-frames", "3"]) == 0
+    assert main([*a, "--max-frames", "2"]) == 0
+    first, second = sorted(out.iterdir())
+    capsys.readouterr()
+    s1 = json.loads((first / "summary.json").read_text())
+    s2 = json.loads((second / "summary.json").read_text())
+    assert (s1["frames"], s2["frames"]) == ({"A": 3}, {"A": 2})
+    # The second run had no reference: no Table 2 MAE, and none left over from the first.
+    assert (first / "table2_mae.csv").is_file() and not (second / "table2_mae.csv").exists()
+
+
+def test_evaluate_takes_the_image_size_of_a_calibration_without_one(
+    rendered_cases, capsys, tmp_path
+):
+    from perception_fixtures import write_opencv
+
+    _, paths, _, _ = rendered_cases
+    calib = StereoCalibration.from_rig(StereoRigConfig()).scaled(0.5)
+    ip, ep = write_opencv(calib, tmp_path, with_size=False)  # T in mm, no image size
+    out = tmp_path / "out"
+    a = ["evaluate", "--out", str(out), "--case", f"A={paths['A']}", "--pipelines", "bbox_depth"]
+    a += ["--calib", str(ip), str(ep), "--max-frames", "2"]
+    assert main(a) == 1
+    err = capsys.readouterr().err
+    print(err)
+    assert "image size: expected image_width/image_height or imageSize in the file, or an " in err
+    assert "(--image-size WxH)" in err and not out.exists()
+    assert main([*a, "--image-size", "960x600"]) == 0
+    (run,) = out.iterdir()
+    assert json.loads((run / "summary.json").read_text())["frames"] == {"A": 2}
+    capsys.readouterr()
+    assert main([*a, "--image-size", "1920x1200"]) == 1
+    assert "expected 1920x1200 images" in capsys.readouterr().err
+
+
+def _obs(fish_ids, positions_m):
+    from fishaware.frames import Frame
+    from fishaware.types import FishObservations
+
+    n = len(fish_ids)
+    return FishObservations(
+        0.0,
+        Frame.CAM_LEFT_OPTICAL,
+        np.asarray(positions_m, float).reshape(n, 3),
+        np.tile(np.eye(3) * 1e-4, (n, 1, 1)),
+        np.arange(n),
+        np.full(n, 0.44),
+        np.full(n, 0.04),
+        np.asarray(fish_ids),
+    )
+
+
+def test_match_rate_is_of_the_fins_visible_in_both_images():
+    from perception.evaluate_report import CaseRun, PipelineRun, _gt_errors
+
+    # Fins 1, 2, 3 in the left image; 1 and 2 also in the right. The pipeline observed fin 1
+    # exactly and fin 3 (left only, e.g. a route that never looks at the right image) 0.5 m off.
+    case = CaseRun(
+        "c",
+        frame_stamps_s=[0.0],
+        runs={"p": PipelineRun([_obs([1, 3], [[0, 0, 1.0], [0, 0, 3.5]])])},
+        gt_fin_m=[{1: np.array([0, 0, 1.0]), 2: np.array([0, 0, 2.0]), 3: np.array([0, 0, 3.0])}],
+        gt_visible=[{1, 2, 3}],
+        gt_visible_both=[{1, 2}],
+    )
+    g = _gt_errors([case], ["p"])["p"]
+    print(g)
+    assert g["visible_in_both_fins"] == 2  # not the 3 left detections
+    assert g["matched_fins"] == 1
+    assert g["match_rate_of_visible_in_both"] == 0.5
+    assert g["observations"] == 2 and g["off_fraction"] == 0.5  # 0.5 m > 0.3 m
+    assert g["median_abs_rel_error"] == pytest.approx(0.5 * (0.0 + 0.5 / 3.0))
+
+
+def test_match_rate_denominator_on_a_close_scene(tmp_path, capsys):
+    from sim_tests.render import WaterOptics
+    from sim_tests.render_recording import write_recording
+
+    calib = StereoCalibration.from_rig(StereoRigConfig()).scaled(0.5)
+    # Fins at 0.5-1.2 m: large disparities, so some fins in the left image are out of the right.
+    rec = write_recording(
+        tmp_path / "near", calib, 4, 20, WaterOptics.clear(), n_fish=14, range_m=(0.5, 1.2)
+    )
+    left = both = partly_occluded = 0
+    for line in (rec / "ground_truth.jsonl").read_text().splitlines():
+        r = json.loads(line)
+        vl = dict(zip(r["left"]["fish_id"], r["left"]["visible_fraction"], strict=True))
+        vr = dict(zip(r["right"]["fish_id"], r["right"]["visible_fraction"], strict=True))
+        left += len(vl)
+        both += len(vl.keys() & vr.keys())
+        partly_occluded += sum(0.5 <= min(vl[k], vr[k]) < 0.7 for k in vl.keys() & vr.keys())
+    print(f"left {left}, both {both}, of them 30-50 % occluded {partly_occluded}")
+    assert both < left and partly_occluded > 0  # the scene tells the two denominators apart
+    out = tmp_path / "out"
+    argv = ["evaluate", "--out", str(out), "--case", f"N={rec}", "--pipelines", "segment_depth"]
+    assert main([*argv, "--gt-box-jitter", "0"]) == 0
+    (run,) = out.iterdir()
+    g = json.loads((run / "summary.json").read_text())["ground_truth"]["segment_depth"]
+    print(g)
+    assert g["visible_in_both_fins"] == both
+    assert g["match_rate_of_visible_in_both"] == pytest.approx(g["matched_fins"] / both)
+    assert g["matched_fins"] <= both
+    rows = list(csv.DictReader((run / "ground_truth_errors.csv").open(encoding="utf-8")))
+    assert int(rows[0]["visible_in_both_fins"]) == both
+    assert float(rows[0]["match_rate_of_visible_in_both"]) == pytest.approx(
+        g["match_rate_of_visible_in_both"], rel=1e-5
+    )
 
 
 def test_evaluate_with_sam_masks_and_a_routes_config(rendered_cases, capsys, tmp_path):
@@ -217,16 +353,21 @@ def test_evaluate_with_sam_masks_and_a_routes_config(rendered_cases, capsys, tmp
         rc == 1 and "dec.onnx: masks: expected [1, M, 600, 960], found [1, 1, 300, 480]" in cap.err
     )
     dec = sam_decoder(tmp_path / "dec.onnx", 256, 600, 960)
+    assert not out.exists()  # the failed run made no folder
     rc = main(argv)
     assert rc == 0, capsys.readouterr().err
-    s = json.loads((out / "summary.json").read_text())
+    (run,) = out.iterdir()
+    s = json.loads((run / "summary.json").read_text())
     g = s["ground_truth"]["segment_depth"]
-    print("with SAM masks:", g["match_rate"], g["median_abs_rel_error"])
-    assert g["match_rate"] > 0.6 and g["median_abs_rel_error"] < 0.05
+    print("with SAM masks:", g["match_rate_of_visible_in_both"], g["median_abs_rel_error"])
+    assert g["match_rate_of_visible_in_both"] > 0.6 and g["median_abs_rel_error"] < 0.05
+    capsys.readouterr()
     cfg.write_text("perception_routes:\n  feature:\n    matchr: sift\n", encoding="utf-8")
     assert main(argv) == 1
-    err = capsys.readouterr().err
-    assert "routes.yaml: perception_routes.feature.matchr: expected one of the known keys" in err
+    cap = capsys.readouterr()
+    assert "routes.yaml: perception_routes.feature.matchr: " in cap.err
+    assert "case A" not in cap.err + cap.out  # refused before any frame was processed
+    assert len(list(out.iterdir())) == 1
 
 
 def test_default_yaml_routes_section_is_the_dataclass_default():
