@@ -3,13 +3,16 @@
 ``DIR/left/000000.png``, ``DIR/right/000000.png``, ``DIR/stamps.csv``, ``DIR/calib.yaml`` (the
 project format) and ``DIR/ground_truth.jsonl`` (one record per frame, what
 ``perception.detector.GroundTruthDetector`` replays). Fish swim straight at their own speed, so
-the 2D tracker has something to follow. Run ``python -m sim_tests.render_recording DIR``.
+the 2D tracker has something to follow. Run ``python -m sim_tests.render_recording DIR``: it
+shows a progress bar, and refuses a ``DIR`` that already holds files (new frames would mix with
+the old ones).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import cv2
@@ -37,11 +40,15 @@ def write_recording(
     fps: float = 25.0,
     speed_m_s: float = 0.3,
     range_m: tuple[float, float] = (0.5, 4.0),
+    progress: bool = False,
 ) -> Path:
     """Render ``n_frames`` of a school swimming past the camera; returns ``out_dir``.
 
-    The fins start uniformly in depth over ``range_m`` (m along the optical axis).
+    The fins start uniformly in depth over ``range_m`` (m along the optical axis);
+    ``progress`` shows a bar on stderr.
     """
+    from tqdm import tqdm
+
     rng = np.random.default_rng(seed)
     T = camera_pose_looking_north()
     centre, direction, bl, ids = random_scene(calib, T, rng, n_fish, range_m)
@@ -56,7 +63,8 @@ def write_recording(
         (out_dir / "stamps.csv").open("w", encoding="utf-8") as st,
     ):
         st.write("index,stamp_s\n")
-        for i in range(n_frames):
+        bar = tqdm(range(n_frames), unit="frame", file=sys.stderr, disable=not progress)
+        for i in bar:
             t = i / fps
             beat = 0.3 * np.sin(2 * np.pi * 2.0 * t + ids)
             r = render_stereo(
@@ -70,7 +78,7 @@ def write_recording(
     return out_dir
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     """Command-line entry: ``python -m sim_tests.render_recording DIR [--frames N] ...``."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("out", type=Path)
@@ -79,12 +87,23 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scale", type=float, default=1.0, help="resolution x 1920x1200")
     ap.add_argument("--turbid", action="store_true")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+    if a.out.exists() and (not a.out.is_dir() or any(a.out.iterdir())):
+        found = "a file" if not a.out.is_dir() else "a folder with files in it"
+        print(
+            f"render_recording: {a.out}: expected a new or empty folder (the new frames would mix "
+            f"with the old), found {found}",
+            file=sys.stderr,
+        )
+        return 1
+    if a.frames < 1:
+        print(f"render_recording: --frames: expected 1 or more, found {a.frames}", file=sys.stderr)
+        return 1
     calib = StereoCalibration.from_rig(StereoRigConfig())
     if a.scale != 1.0:
         calib = calib.scaled(a.scale)
     water = WaterOptics.turbid() if a.turbid else WaterOptics.clear()
-    write_recording(a.out, calib, a.frames, a.seed, water, a.fish)
+    write_recording(a.out, calib, a.frames, a.seed, water, a.fish, progress=True)
     print(f"wrote {a.frames} frames to {a.out}")
     return 0
 
