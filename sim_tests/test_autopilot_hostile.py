@@ -82,6 +82,7 @@ def test_garbage_and_impostors_change_nothing(enforce):
         print("bridge status after the barrage:", st)
         assert st.up and st.rejected_sysid >= 20 and st.bad_packets > 0
         assert link.telemetry.mode == "MANUAL" and not link.telemetry.armed
+        assert link.send_neutral_sticks()  # not engaged: no keepalive feeds the failsafe
         link.arm()  # both sides still work
         link.set_mode("ALT_HOLD")
         assert srv.snapshot()["armed"] and srv.snapshot()["mode"] == "ALT_HOLD"

@@ -78,6 +78,9 @@ def test_arm_every_mode_and_state(pair):
     for mode in ("STABILIZE", "ALT_HOLD", "GUIDED", "POSHOLD", "SURFACE", "MANUAL"):
         link.set_mode(mode)
         assert srv.snapshot()["mode"] == mode and link.telemetry.mode == mode
+    # sticks first: a link that is not engaged sends no keepalive, and the pilot-input
+    # failsafe (no MANUAL_CONTROL for 3 s since boot) disarms a vehicle armed without them
+    assert link.send_neutral_sticks()
     link.arm()
     assert srv.snapshot()["armed"] and link.latest_state(0.5).armed
     link.disarm()
@@ -232,7 +235,7 @@ def test_udp_link_comes_back_after_pause(pair, latest_only):
     print(f"UDP pause: loss reported after {t_loss:.2f} s, link back {t_back} s after resume; {st}")
     assert t_back is not None and t_back < 0.5
     assert (st.losses, st.reconnects, st.reopens) == (1, 1, 0) and events == [False, True]
-    link.arm()
+    assert link.engage() == CommandPath.GUIDED  # the keepalive runs from the engage's start
     assert srv.snapshot()["armed"]
 
 
@@ -307,7 +310,7 @@ def test_tcp_server_restart_reopens(pair):
             f"reopens {link.status().reopens}"
         )
         assert t is not None and link.status().reopens >= 1
-        link.arm()
+        assert link.engage() == CommandPath.GUIDED
         assert srv2.snapshot()["armed"]
     finally:
         link.close()
@@ -348,6 +351,7 @@ def test_signing(pair, tmp_path):
     try:
         good = ArduSubLink(srv.client_url, MavlinkConfig(signing_key_file=str(key_file)))
         good.connect(3.0)
+        assert good.send_neutral_sticks()  # (not engaged: no keepalive feeds the failsafe)
         good.arm()
         assert srv.snapshot()["armed"]
         good.disarm()
@@ -416,3 +420,47 @@ def test_send_neutral_sticks_on_request(pair):
     assert link.send_neutral_sticks()
     assert wait_for(lambda: ap.sticks == (0, 0, 500, 0), 1.0) is not None
     assert ap.last_pilot_input_s >= t_before
+
+
+@pytest.mark.parametrize("position", [True, False], ids=["guided", "alt_hold"])
+def test_threaded_link_goes_quiet_after_a_pilot_takeover(pair, position):
+    from sim_tests.autopilot.modes import SubMode
+
+    srv, link = pair(position=position)
+    ap = srv.autopilot
+    seen = []
+    handle = ap.handle
+
+    def counting(msg):
+        if msg.get_srcSystem() == 255:
+            seen.append((time.monotonic(), msg.get_type()))
+        handle(msg)
+
+    with srv.lock:
+        ap.handle = counting
+    link.engage()
+    drive(link, vel(Frame.BODY_FRD, [0.2, 0.0, 0.0]), 0.5)
+    with srv.lock:
+        ap.mode = SubMode.MANUAL  # the pilot's QGroundControl switched mode
+    t_switch = time.monotonic()
+    t = wait_for(lambda: link.released, 2.0, 0.005)
+    assert t is not None and t < 1.2  # the next 1 Hz heartbeat
+    t_release = time.monotonic() + 0.05  # messages already on the socket land within this
+    t_end = t_release + 2.0
+    while time.monotonic() < t_end:  # a caller that keeps commanding
+        assert not link.send_velocity(vel(Frame.BODY_FRD, [0.2, 0.0, 0.0]))
+        time.sleep(0.05)
+    control = [
+        k
+        for ts, k in seen
+        if ts > t_release and k in ("MANUAL_CONTROL", "SET_POSITION_TARGET_LOCAL_NED")
+    ]
+    beats = [k for ts, k in seen if ts > t_release and k == "HEARTBEAT"]
+    window = [k for ts, k in seen if t_switch < ts <= t_release and k != "HEARTBEAT"]
+    print(
+        f"threaded, {link.engaged_mode}: released {t:.2f} s after the switch "
+        f"({link.release_reason}); {len(window)} messages in that window, "
+        f"{len(control)} control messages and {len(beats)} heartbeats in the 2 s after"
+    )
+    assert control == [] and len(beats) >= 1
+    assert srv.snapshot()["mode"] == "MANUAL"

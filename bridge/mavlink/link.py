@@ -21,7 +21,8 @@ class CommandPath(Enum):
     MANUAL_CONTROL = "manual_control"
     """ALT_HOLD + MANUAL_CONTROL sticks (depth hold only: works without DVL/USBL)."""
     NONE = "none"
-    """The vehicle's mode takes no commands (e.g. SURFACE): nothing is sent."""
+    """Nothing is sent: the link is not engaged in the vehicle's current mode (never engaged,
+    disengaged, or released by a pilot's mode change, a disarm, a failsafe or a reboot)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,6 +40,9 @@ class LinkStatus:
         bad_packets: undecodable or badly signed packets.
         withheld: commands not sent because the link was down (or read-only).
         replay: the link reads a recorded .tlog.
+        not_engaged: commands not sent because the link was not engaged in the vehicle's mode.
+        engaged_mode: the mode the last engage chose (None before any).
+        release_reason: why the link sends nothing but heartbeats (None while engaged).
     """
 
     url: str
@@ -51,16 +55,32 @@ class LinkStatus:
     bad_packets: int
     withheld: int
     replay: bool
+    not_engaged: int = 0
+    engaged_mode: str | None = None
+    release_reason: str | None = None
 
 
 class VehicleLink(Protocol):
     """A vehicle the runtime can command: live ArduSub, the simulator, or a recorded .tlog.
 
     ``send_velocity`` and ``stop`` return False (and send nothing) when the autopilot has not
-    been heard within the link timeout, or the mode takes no commands.
+    been heard within the link timeout, or the link is not engaged in the vehicle's current
+    mode: after ``engage()`` the link is released, sending nothing but its GCS heartbeat (no
+    commands, no keepalive), once the vehicle is seen disarmed or in another mode, or after
+    ``disengage()``, until the next ``engage()``.
     """
 
     url: str
+
+    @property
+    def engaged_mode(self) -> str | None:
+        """The mode the last ``engage()`` chose, e.g. ``"GUIDED"`` (None before any)."""
+        ...
+
+    @property
+    def release_reason(self) -> str | None:
+        """Why the link sends no commands (None while engaged), e.g. a pilot's mode change."""
+        ...
 
     def connect(self, timeout_s: float | None = None) -> None:
         """Open the link and wait for the autopilot's heartbeat (LinkError on timeout)."""
@@ -98,8 +118,14 @@ class VehicleLink(Protocol):
         """Choose the command path (GUIDED if possible, else ALT_HOLD), switch to it, arm."""
         ...
 
+    def disengage(
+        self, disarm: bool = True, timeout_s: float | None = None, force: bool = False
+    ) -> bool:
+        """One zero command, release, then disarm unless ``disarm`` is False (LinkError)."""
+        ...
+
     def command_path(self) -> CommandPath:
-        """The path ``send_velocity`` uses in the vehicle's current mode."""
+        """The path ``send_velocity`` uses now (NONE unless engaged in the vehicle's mode)."""
         ...
 
     def status(self) -> LinkStatus:
