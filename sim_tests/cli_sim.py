@@ -94,8 +94,9 @@ def _closed(args: argparse.Namespace, cfg: Any, seed: int, duration: float, out:
     last = [0.0]
 
     def on_tick(r: Any) -> None:
-        bar.update(max(0.0, r.now_s - last[0]))
-        last[0] = r.now_s
+        now_s = min(r.now_s, bar.total)  # the last ticks can land past the budget: stop at 100 %
+        bar.update(max(0.0, now_s - last[0]))
+        last[0] = max(last[0], now_s)
 
     return run_closed_loop(
         cfg,

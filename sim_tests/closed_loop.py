@@ -578,6 +578,11 @@ def run_closed_loop(
     metrics["controller"] = "closed_loop" if loop.fish_aware else "closed_loop_fish_unaware"
     metrics.update(scorer.result().as_dict())
     metrics["closed_loop"] = _loop_metrics(runtime, ticks, loop, wt, end_state)
+    metrics["closed_loop"]["perception"] = (  # the report names the route the run really used
+        "observation_model"
+        if render_pipeline is None
+        else f"render/{render_pipeline.perception.cfg.route}"
+    )
     return ClosedLoopResult(
         metrics, recorder, world, ticks, list(ap.events), list(runtime.supervisor.events), wt.truth
     )

@@ -119,11 +119,23 @@ def _histogram(res: RunResult, path: Path) -> None:
 _CONTROLLERS = {
     "open_loop": "the fish-unaware path follower: flies the mission reference and ignores the fish",
     "idle": "zero command: the vehicle only drifts with the current",
-    "closed_loop": "the runtime (observation model -> perception -> fish tracker -> MPC) "
+    "closed_loop": "the runtime ({perception} -> fish tracker -> MPC) "
     "commanding the simulated ArduSub over MAVLink",
     "closed_loop_fish_unaware": "the same closed loop with the planner blind to the fish "
     "(the fish-unaware baseline)",
 }
+
+
+def _perception_route(m: dict[str, Any]) -> str:
+    """The perception a closed-loop run used, as its report states it."""
+    used = (m.get("closed_loop") or {}).get("perception", "observation_model")
+    if used.startswith("render/"):
+        return (
+            "rendered stereo images -> ground-truth boxes -> ByteTrack -> "
+            f"{used.removeprefix('render/')} depth route"
+        )
+    return "observation model boxes -> ByteTrack -> stereo association and triangulation"
+
 
 COMPARED = (
     ("min_clearance_body_lengths", "min clearance (BL)"),
@@ -204,7 +216,7 @@ def write_run(res: RunResult, out_dir: Path, plots: bool = True) -> None:
         cfg.description,
         "",
         f"Controller: **{m['controller']}** ("
-        + _CONTROLLERS.get(m["controller"], "")
+        + _CONTROLLERS.get(m["controller"], "").format(perception=_perception_route(m))
         + "). Clearance is hull circle to the nearest point of a fish body, in that fish's "
         f"body lengths; the standoff is {cfg.metrics.standoff_bl:g} BL.",
         "",
