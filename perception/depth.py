@@ -5,13 +5,16 @@ association (``perception.stereo``) and sub-pixel disparity:
 
 - **SegmentDepth**: the fin point is the centroid of its left mask (segmentation head or the
   weight-free in-box segmentation); the disparity comes from NCC of the rectified left box
-  along the right row (parabola peak), or, where that correlation is weak, from the
-  difference of the left and right mask centroids.
+  along the right row (parabola peak); where that correlation is weak (a low-contrast fin),
+  the observation is BBoxDepth's, with BBoxDepth's uncertainty.
 - **BBoxDepth**: box centres, disparity from the centres' x difference.
 
 ``observations_from_detections`` is the image-free path for the closed loop: the simulator's
 observation model gives left and right boxes, and the same association and triangulation turn
 them into observations (box centres, geometry-only cost).
+
+Pairs with a box at the image border (in either image) are refused and counted
+(``StereoMatches.border_refused``).
 """
 
 from __future__ import annotations
@@ -31,8 +34,10 @@ from perception.stereo import (
     StereoMatchConfig,
     StereoMatches,
     associate,
+    rectified_box_touches_border,
     refine_disparity,
     search_along_rows,
+    touches_border,
 )
 from perception.triangulation import body_length_from_fin, triangulate_rectified
 
@@ -97,15 +102,50 @@ def _finish(
     return obs, np.asarray(ok, dtype=bool)
 
 
-def _keep(m: StereoMatches, ok: NDArray[np.bool_]) -> StereoMatches:
-    return StereoMatches(m.left_index[ok], m.right_index[ok], m.cost[ok], m.right_box_rect_px[ok])
+def _keep(m: StereoMatches, ok: NDArray[np.bool_], border_refused: int = 0) -> StereoMatches:
+    return StereoMatches(
+        m.left_index[ok],
+        m.right_index[ok],
+        m.cost[ok],
+        m.right_box_rect_px[ok],
+        m.border_refused + border_refused,
+    )
+
+
+def refuse_border_pairs(
+    calib: StereoCalibration,
+    left: Detections,
+    right: Detections | None,
+    m: StereoMatches,
+    cfg: StereoMatchConfig,
+) -> StereoMatches:
+    """The pairs of ``m`` whose boxes stay clear of the image border in both images.
+
+    A fin cut by the frame edge has a box centre, mask centroid and patch that belong to the
+    part in view, and the two views cut it differently: range errors of +16 to +90 % (issue
+    17). Such pairs are refused and counted in ``border_refused``. The right box is the right
+    detection's, or, for a pair found by row search, the rectified box taken back to raw pixels.
+    """
+    if len(m) == 0:
+        return m
+    cut = touches_border(calib, left.xyxy_px[m.left_index], cfg.border_margin_frac)
+    det = m.right_index >= 0
+    if right is not None and det.any():
+        cut[det] |= touches_border(calib, right.xyxy_px[m.right_index[det]], cfg.border_margin_frac)
+    if (~det).any():
+        cut[~det] |= rectified_box_touches_border(
+            calib, m.right_box_rect_px[~det], Frame.CAM_RIGHT_OPTICAL, cfg.border_margin_frac
+        )
+    return _keep(m, ~cut, int(cut.sum()))
 
 
 def observations_from_detections(
     calib: StereoCalibration, left: Detections, right: Detections, cfg: DepthConfig
 ) -> FishObservations:
     """Image-free stereo: associate boxes by geometry, triangulate box centres (fast path)."""
-    m = associate(calib, left, right, cfg.stereo)
+    m = refuse_border_pairs(
+        calib, left, right, associate(calib, left, right, cfg.stereo), cfg.stereo
+    )
     if len(m) == 0:
         return FishObservations.empty(left.stamp_s)
     cl = calib.rectify_points(left.centre_px[m.left_index], Frame.CAM_LEFT_OPTICAL)
@@ -130,12 +170,15 @@ class StereoDepth:
         left_image: NDArray[np.uint8],
         right_image: NDArray[np.uint8],
     ) -> StereoMatches:
-        """Stereo pairs for the left detections (association or row search)."""
+        """Stereo pairs for the left detections (association or row search), none at the border."""
+        cfg = self.cfg.stereo
         if self.cfg.right_source == "search" or right is None:
             if len(left) == 0:
                 return _empty_matches()
-            return search_along_rows(self.calib, left, left_image, right_image, self.cfg.stereo)
-        return associate(self.calib, left, right, self.cfg.stereo, left_image, right_image)
+            m = search_along_rows(self.calib, left, left_image, right_image, cfg)
+            return refuse_border_pairs(self.calib, left, None, m, cfg)
+        m = associate(self.calib, left, right, cfg, left_image, right_image)
+        return refuse_border_pairs(self.calib, left, right, m, cfg)
 
     def process(
         self,
@@ -165,28 +208,24 @@ class StereoDepth:
         lmasks = lsel.masks if lsel.masks is not None else segment_detections(left_image, lsel)
         cl = calib.rectify_points(mask_centroids(lsel, lmasks), Frame.CAM_LEFT_OPTICAL)
         lbox = calib.rectify_boxes(lsel.xyxy_px, Frame.CAM_LEFT_OPTICAL)
-        # Start from the box-centre disparity; NCC refinement of the left box along the row
-        # replaces it. Where refinement fails (flat patch, weak peak), fall back to the
-        # disparity of the two mask centroids, segmenting the right box only then.
-        d = 0.5 * (lbox[:, 0] + lbox[:, 2]) - cr_box[:, 0]
+        # NCC refinement of the left box along the right row gives the disparity. Where it
+        # fails (flat patch, peak below min_refine_ncc: a low-contrast fin), the observation is
+        # BBoxDepth's: box centres and the box-centre disparity with the box's sigma. (Mask
+        # centroids are no fallback: in water where the NCC fails the segmentation fails too,
+        # and their disparity was 2-6.5 px off with a claimed 0.6 px, issue 17.)
+        box_c = calib.rectify_points(lsel.centre_px, Frame.CAM_LEFT_OPTICAL)
+        d = box_c[:, 0] - cr_box[:, 0]
         sd = np.hypot(cfg.sigma_disparity_centroid_px, cfg.sigma_disparity_box_frac * wr)
         refined = np.zeros(len(m), dtype=bool)
         if cfg.refine:
             for k in range(len(m)):
                 radius = cfg.stereo.refine_radius_px + 0.1 * float(lbox[k, 2] - lbox[k, 0])
-                dk, score = refine_disparity(
-                    calib, left_image, right_image, lbox[k], float(d[k]), radius
-                )
+                d0 = 0.5 * float(lbox[k, 0] + lbox[k, 2]) - float(cr_box[k, 0])
+                dk, score = refine_disparity(calib, left_image, right_image, lbox[k], d0, radius)
                 if np.isfinite(score) and score >= cfg.stereo.min_refine_ncc:
                     d[k] = dk
                     sd[k] = cfg.sigma_disparity_refined_px
                     refined[k] = True
-        fallback = ~refined & (m.right_index >= 0)
-        if right is not None and np.any(fallback):
-            rsel = right.select(m.right_index[fallback])
-            rmasks = rsel.masks if rsel.masks is not None else segment_detections(right_image, rsel)
-            crr = calib.rectify_points(mask_centroids(rsel, rmasks), Frame.CAM_RIGHT_OPTICAL)
-            d[fallback] = cl[fallback, 0] - crr[:, 0]
-            sd[fallback] = cfg.sigma_disparity_centroid_px
+        cl[~refined] = box_c[~refined]
         obs, ok = _finish(calib, cfg, left, li, cl[:, 0], cl[:, 1], d, sd)
         return obs, _keep(m, ok)

@@ -20,7 +20,10 @@ disparities, outliers included. Here, per left detection:
 The paper's estimator is kept as ``disparity="box_centre_offset"`` for comparison. The fin's
 image point is its mask centroid (masks from the detector, or the weight-free in-box
 segmentation) or the box centre. Right detections are not needed (the paper's SuperGlue route
-used the left detector only).
+used the left detector only), but a fin must be seen in the right image before it is observed:
+its box must correlate with the right image at its disparity, and agree with a right
+detection where those are given (a fin hidden on the right otherwise takes the disparity of
+whatever hides it). Fins whose box, in either image, reaches the image border are refused.
 """
 
 from __future__ import annotations
@@ -37,7 +40,14 @@ from fishaware.frames import FloatArray, Frame
 from fishaware.types import Detections, FishObservations, IntArray
 from perception.calibration import StereoCalibration
 from perception.segment import mask_centroids, segment_detections
-from perception.stereo import StereoMatchConfig, _grey, disparity_window_px
+from perception.stereo import (
+    StereoMatchConfig,
+    _grey,
+    disparity_window_px,
+    rectified_box_touches_border,
+    refine_disparity,
+    touches_border,
+)
 from perception.triangulation import body_length_from_fin, triangulate_rectified
 
 MatcherName = Literal["orb", "sift", "onnx"]
@@ -75,6 +85,13 @@ class FeatureConfig:
     fin_height_bl: float = spec(0.20, 0.01, 1.0, "caudal-fin span as a fraction of body length")
     body_length_rel_sigma: float = spec(0.2, 0.0, 2.0, "relative std of the fin-based length")
     threads: int = spec(2, 1, 64, "onnxruntime intra-op threads (matcher: onnx)")
+    min_support_ncc: float = spec(
+        0.5,
+        -1.0,
+        1.0,
+        "without right detections, the fin's box must correlate this well (NCC) with the right "
+        "image at its disparity",
+    )
     stereo: StereoMatchConfig = field(default_factory=StereoMatchConfig)
 
     def __post_init__(self) -> None:
@@ -402,6 +419,12 @@ class FeatureMatches:
         disparity_px: (n,) fin disparity, px (NaN where dropped).
         sigma_disparity_px: (n,) its standard error, px.
         spread_px: (n,) robust spread of the inlier disparities, px.
+        border_refused: fins refused because their box, or where it falls in the right image,
+            reaches the image border.
+        unsupported: fins refused because the right image does not show them at their
+            disparity (the box's NCC there below ``min_support_ncc``, or no right detection
+            there when right detections are given): matches of a fin hidden on the right are
+            features of whatever hides it.
     """
 
     left_index: IntArray
@@ -410,6 +433,8 @@ class FeatureMatches:
     disparity_px: FloatArray
     sigma_disparity_px: FloatArray
     spread_px: FloatArray
+    border_refused: int = 0
+    unsupported: int = 0
 
     def __len__(self) -> int:
         return len(self.left_index)
@@ -418,8 +443,8 @@ class FeatureMatches:
 class FeatureDepth:
     """The feature-matching route on one stereo frame: ``process(left_image, ..., dets)``.
 
-    Same call as ``perception.depth.StereoDepth.process``; right detections are accepted and
-    ignored (the right image is searched along the rows instead).
+    Same call as ``perception.depth.StereoDepth.process``. The right image is searched along
+    the rows; right detections, when given, must confirm each fin (``_right_support``).
     """
 
     name = "feature"
@@ -521,7 +546,17 @@ class FeatureDepth:
             stats.disparity_px[k] = rd.disparity_px
             stats.sigma_disparity_px[k] = rd.sigma_px
             stats.spread_px[k] = rd.spread_px
-        li = np.flatnonzero(np.isfinite(stats.disparity_px)).astype(np.int64)
+        found = np.isfinite(stats.disparity_px)
+        # The fin's box where its disparity puts it in the right image (rectified).
+        shifted = boxes - stats.disparity_px[:, None] * np.array([1.0, 0.0, 1.0, 0.0])
+        cut = found & touches_border(calib, left.xyxy_px, cfg.stereo.border_margin_frac)
+        if found.any():
+            cut[found] |= rectified_box_touches_border(
+                calib, shifted[found], Frame.CAM_RIGHT_OPTICAL, cfg.stereo.border_margin_frac
+            )
+        found &= ~cut
+        supported = self._right_support(gl, gr, boxes, shifted, found, right)
+        li = np.flatnonzero(found & supported).astype(np.int64)
         stats = FeatureMatches(
             li,
             stats.n_matches,
@@ -529,6 +564,8 @@ class FeatureDepth:
             stats.disparity_px,
             stats.sigma_disparity_px,
             stats.spread_px,
+            int(cut.sum()),
+            int((found & ~supported).sum()),
         )
         if len(li) == 0:
             return FishObservations.empty(left.stamp_s), stats
@@ -572,5 +609,56 @@ class FeatureDepth:
                 stats.disparity_px,
                 stats.sigma_disparity_px,
                 stats.spread_px,
+                stats.border_refused,
+                stats.unsupported,
             )
         return obs, stats
+
+    def _right_support(
+        self,
+        gl: NDArray[np.uint8],
+        gr: NDArray[np.uint8],
+        boxes: FloatArray,
+        shifted: FloatArray,
+        found: NDArray[np.bool_],
+        right: Detections | None,
+    ) -> NDArray[np.bool_]:
+        """(n,) fins the right image shows where their disparity puts them.
+
+        The left box's rectified patch must correlate with the right image at that disparity
+        (an NCC peak within about 1 px of it, at least ``min_support_ncc``); and, where right
+        detections are given, one of them must lie on the fin's rows (smallest of top, centre
+        and bottom offsets within the association's row tolerance) and overlap the shifted box
+        by at least half the narrower width.
+        """
+        cfg, calib = self.cfg, self.calib
+        ok = np.zeros(len(boxes), dtype=bool)
+        idx = np.flatnonzero(found)
+        if len(idx) == 0:
+            return ok
+        if right is not None:
+            if len(right) == 0:
+                return ok
+            br = calib.rectify_boxes(right.xyxy_px, Frame.CAM_RIGHT_OPTICAL)
+            bs = shifted[idx]
+            h = 0.5 * ((bs[:, None, 3] - bs[:, None, 1]) + (br[None, :, 3] - br[None, :, 1]))
+            dy = np.minimum.reduce(
+                [
+                    np.abs(bs[:, None, 1] - br[None, :, 1]),
+                    np.abs(bs[:, None, 3] - br[None, :, 3]),
+                    np.abs(bs[:, None, 1] + bs[:, None, 3] - br[None, :, 1] - br[None, :, 3]) / 2,
+                ]
+            )
+            rows = dy <= cfg.stereo.row_tolerance_px + cfg.stereo.row_tolerance_frac * h
+            overlap = np.minimum(bs[:, None, 2], br[None, :, 2]) - np.maximum(
+                bs[:, None, 0], br[None, :, 0]
+            )
+            narrow = np.minimum(bs[:, None, 2] - bs[:, None, 0], br[None, :, 2] - br[None, :, 0])
+            ok[idx] = (rows & (overlap >= 0.5 * narrow)).any(axis=1)
+            idx = np.flatnonzero(ok)
+        ok[:] = False
+        for k in idx:
+            d = float(boxes[k, 0] - shifted[k, 0])
+            _, score = refine_disparity(calib, gl, gr, boxes[k], d, 1.0)
+            ok[k] = bool(np.isfinite(score) and score >= cfg.min_support_ncc)
+        return ok

@@ -52,11 +52,21 @@ class StereoMatchConfig:
     )
     sigma_log_span: float = spec(0.3, 0.01, 2.0, "span-prior scale of the cost (log ratio)")
     max_span_ratio: float = spec(
-        2.0, 1.0, 100.0, "pairs implying a fin span beyond prior x/÷ this are infeasible"
+        2.0,
+        1.0,
+        100.0,
+        "pairs implying a fin span beyond prior x this are infeasible (below prior / this too, "
+        "without images)",
+    )
+    fin_aspect: float = spec(
+        2.0, 0.5, 10.0, "caudal-fin span / its length along the body (a box's width x this)"
     )
     min_search_ncc: float = spec(0.6, -1.0, 1.0, "row search: lowest NCC accepted as a match")
     refine_radius_px: float = spec(3.0, 1.0, 50.0, "sub-pixel refinement search radius, px")
     min_refine_ncc: float = spec(0.5, -1.0, 1.0, "refined disparity kept only above this NCC")
+    border_margin_frac: float = spec(
+        0.05, 0.0, 1.0, "boxes within 1 px + this x their size of the image border are refused"
+    )
 
     def __post_init__(self) -> None:
         if self.range_max_m <= self.range_min_m:
@@ -76,12 +86,16 @@ class StereoMatches:
             searching the right image (no right detection).
         cost: (m,) association cost (lower is better) or 1 - NCC for row search.
         right_box_rect_px: (m, 4) the matched right box in rectified right pixels.
+        border_refused: pairs left out of these because a box of theirs reaches the image
+            border (``touches_border``): a fin cut by the frame edge has a box centre, mask
+            centroid and patch that are not the fin's (+16 to +90 % range errors).
     """
 
     left_index: IntArray
     right_index: IntArray
     cost: FloatArray
     right_box_rect_px: FloatArray
+    border_refused: int = 0
 
     def __len__(self) -> int:
         return len(self.left_index)
@@ -90,6 +104,35 @@ class StereoMatches:
 def disparity_window_px(calib: StereoCalibration, cfg: StereoMatchConfig) -> tuple[float, float]:
     """Smallest and largest disparity of a fin in the working range, px."""
     return float(calib.disparity_px(cfg.range_max_m)), float(calib.disparity_px(cfg.range_min_m))
+
+
+def touches_border(
+    calib: StereoCalibration, xyxy_px: FloatArray, margin_frac: float
+) -> NDArray[np.bool_]:
+    """(n,) raw-pixel boxes that reach within ``1 px + margin_frac x`` their size of the border.
+
+    Pixel centres are at integers, so the image spans ``-0.5 .. W - 0.5``; a detector's box of
+    a fin cut by the frame edge ends at (or, jittered, just inside) that line.
+    """
+    b = np.asarray(xyxy_px, dtype=np.float64).reshape(-1, 4)
+    mx = 1.0 + margin_frac * (b[:, 2] - b[:, 0])
+    my = 1.0 + margin_frac * (b[:, 3] - b[:, 1])
+    return (
+        (b[:, 0] <= -0.5 + mx)
+        | (b[:, 1] <= -0.5 + my)
+        | (b[:, 2] >= calib.image_width_px - 0.5 - mx)
+        | (b[:, 3] >= calib.image_height_px - 0.5 - my)
+    )
+
+
+def rectified_box_touches_border(
+    calib: StereoCalibration, boxes_rect_px: FloatArray, camera: Frame, margin_frac: float
+) -> NDArray[np.bool_]:
+    """``touches_border`` for rectified boxes (their corners taken back to raw pixels)."""
+    b = np.asarray(boxes_rect_px, dtype=np.float64).reshape(-1, 4)
+    corners = np.stack([b[:, [0, 1]], b[:, [2, 1]], b[:, [0, 3]], b[:, [2, 3]]], axis=1)
+    raw = calib.unrectify_points(corners.reshape(-1, 2), camera).reshape(-1, 4, 2)
+    return touches_border(calib, np.hstack([raw.min(axis=1), raw.max(axis=1)]), margin_frac)
 
 
 def _grey(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
@@ -150,7 +193,8 @@ def associate(
         return StereoMatches(
             np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 4))
         )
-    cost = pair_costs(calib, bl, br, cfg)
+    with_images = left_image is not None and right_image is not None
+    cost = pair_costs(calib, bl, br, cfg, span_lower_bound=not with_images)
     if left_image is not None and right_image is not None:
         # Appearance only where there is a choice: a row with several feasible columns, or
         # whose feasible column is feasible for other rows too. A pair that is the only option
@@ -166,16 +210,45 @@ def associate(
         app = ((1.0 - ncc) / cfg.sigma_appearance) ** 2
         sub = cost[np.ix_(rows, cols)]
         cost[np.ix_(rows, cols)] = np.where(sub < _INFEASIBLE, sub + app, sub)
-    li, ri = linear_sum_assignment(cost)
-    keep = cost[li, ri] <= cfg.max_cost
-    li, ri = li[keep], ri[keep]
-    return StereoMatches(li.astype(np.int64), ri.astype(np.int64), cost[li, ri], br[ri])
+    li, ri = gated_assignment(cost, cfg.max_cost)
+    return StereoMatches(li, ri, cost[li, ri], br[ri])
+
+
+def gated_assignment(cost: FloatArray, max_cost: float) -> tuple[IntArray, IntArray]:
+    """Minimum-cost pairs of an (nl, nr) cost matrix in which no pair above ``max_cost`` takes part.
+
+    The gate acts *before* the assignment: a pair costing more is infeasible, and leaving a box
+    unmatched costs ``max_cost / 2``, so a pair is taken only when it is cheaper than leaving
+    both of its boxes alone (the extended cost matrix of Jonker-Volgenant's ``cost_limit``).
+    Gating after a plain Hungarian assignment instead lets a pair above the gate displace a
+    good one (a fin seen only on the left takes another fish's right box; the other fish's own
+    pair is pushed out; both are then dropped). Returns the row and column indices of the pairs.
+    """
+    nl, nr = cost.shape
+    if nl == 0 or nr == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    ext = np.full((nl + nr, nr + nl), np.inf)
+    ext[:nl, :nr] = np.where(cost <= max_cost, cost, np.inf)
+    ext[np.arange(nl), nr + np.arange(nl)] = 0.5 * max_cost  # left box k left unmatched
+    ext[nl + np.arange(nr), np.arange(nr)] = 0.5 * max_cost  # right box k left unmatched
+    ext[nl:, nr:] = 0.0
+    rows, cols = linear_sum_assignment(ext)
+    pair = (rows < nl) & (cols < nr)
+    return rows[pair].astype(np.int64), cols[pair].astype(np.int64)
 
 
 def pair_costs(
-    calib: StereoCalibration, bl: FloatArray, br: FloatArray, cfg: StereoMatchConfig
+    calib: StereoCalibration,
+    bl: FloatArray,
+    br: FloatArray,
+    cfg: StereoMatchConfig,
+    span_lower_bound: bool = True,
 ) -> FloatArray:
-    """(nl, nr) geometric costs of rectified box pairs; ``1e9`` where the pair is infeasible."""
+    """(nl, nr) geometric costs of rectified box pairs; ``1e9`` where the pair is infeasible.
+
+    ``span_lower_bound``: pairs implying a fin smaller than the prior / ``max_span_ratio`` are
+    infeasible (geometry-only association); False leaves that side to the cost.
+    """
     d_lo, d_hi = disparity_window_px(calib, cfg)
     cl = 0.5 * (bl[:, None, :2] + bl[:, None, 2:])
     cr = 0.5 * (br[None, :, :2] + br[None, :, 2:])
@@ -208,10 +281,19 @@ def pair_costs(
         # Size-depth consistency: the pair's disparity puts the fin at Z = f b / d, where its
         # image height h spans h Z / f_y metres. A wrong partner on the same rows (dense
         # schools put many fins on one epipolar line) implies a fin far too large or small.
+        # Occlusion only shrinks a box, so the upper side holds for any visible part; the
+        # lower side uses the box's larger extent (its width x the fin's span / length, for a
+        # fin cut from above or below) and is a hard bound only without images: a fin 50-70 %
+        # hidden looks too small by more than any ratio that still rejects wrong partners, and
+        # with images the appearance term tells the two apart.
         z = calib.focal_px * calib.baseline_m / np.maximum(d, 0.5)
-        log_span = np.log(h * z / calib.focal_y_px / cfg.fin_span_prior_m)
-        feasible &= np.abs(log_span) <= np.log(cfg.max_span_ratio)
-        c = c + (log_span / cfg.sigma_log_span) ** 2
+        to_m = z / calib.focal_y_px / cfg.fin_span_prior_m
+        log_hi = np.log(h * to_m)
+        log_lo = np.minimum(np.log(np.maximum(h, cfg.fin_aspect * 0.5 * (wl + wr)) * to_m), 0.0)
+        feasible &= log_hi <= np.log(cfg.max_span_ratio)
+        if span_lower_bound:
+            feasible &= log_lo >= -np.log(cfg.max_span_ratio)
+        c = c + (np.maximum(log_hi, 0.0) ** 2 + log_lo**2) / cfg.sigma_log_span**2
     return np.where(feasible, c, _INFEASIBLE)
 
 
