@@ -24,7 +24,8 @@ def add_calibration_arguments(parser: argparse.ArgumentParser) -> None:
         "--translation-unit",
         choices=("m", "mm"),
         default=None,
-        help="unit of T in OpenCV files (required there; ROS files are in m, ours declare it)",
+        help="unit of T in OpenCV files (inferred when only one unit gives a 10-1000 mm "
+        "baseline; ROS files are in m, ours declare it)",
     )
     parser.add_argument(
         "--image-size", type=parse_size, default=None, help="WxH when the files do not say"

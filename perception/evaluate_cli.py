@@ -317,6 +317,8 @@ def run(args: argparse.Namespace) -> int:
         bad = [p for p in pipelines if p not in PIPELINES]
         if bad or not pipelines:
             raise ValueError(f"--pipelines: expected some of {', '.join(PIPELINES)}, found {bad}")
+        if not args.fps > 0:
+            raise ValueError(f"--fps: expected a frame rate > 0 Hz, found {args.fps}")
         if args.max_frames is not None and args.max_frames < 1:
             raise ValueError(f"--max-frames: expected 1 or more, found {args.max_frames}")
         routes_cfg = routes_config(args)

@@ -208,6 +208,8 @@ def test_evaluate_reports_bad_input_and_writes_nothing(rendered_cases, capsys, t
         f"evaluate: {empty}: expected as many left as right images (>0), found 0 and 0\n"
     )
     assert rc == 1 and "case A" not in cap.out
+    assert main([*a, "--fps", "0"]) == 1
+    assert "--fps: expected a frame rate > 0 Hz, found 0.0" in capsys.readouterr().err
     rc = main([*a, "--ranking-case", "C"])
     assert rc == 1
     assert "--ranking-case: expected one of the cases ['A'], found 'C'" in capsys.readouterr().err
