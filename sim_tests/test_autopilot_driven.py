@@ -138,8 +138,11 @@ def test_driven_connect_engage_params_arm_without_threads_or_wall_clock(
     assert threading.active_count() == threads
 
 
-def _scripted_run(tlog_path):
+def _scripted_run(tlog_path, key=None):
     rig = Rig(True, tlog_path=tlog_path)
+    if key is not None:  # fixed initial timestamps and link ids: signed bytes reproduce too
+        rig.ap.connection.setup_signing(key, initial_timestamp=1_000_000, link_id=1)
+        rig.link._given_conn.setup_signing(key, initial_timestamp=1_000_000, link_id=2)
     link = rig.link
     link.connect(3.0)
     rig.run(1.0)
@@ -152,14 +155,18 @@ def _scripted_run(tlog_path):
     return rig
 
 
-def test_same_script_twice_gives_byte_identical_tlogs(tmp_path):
+@pytest.mark.parametrize("signed", [False, True], ids=["unsigned", "signed"])
+def test_same_script_twice_gives_byte_identical_tlogs(tmp_path, signed):
     threads = threading.active_count()
-    first = _scripted_run(tmp_path / "a.tlog")
-    second = _scripted_run(tmp_path / "b.tlog")
+    key = bytes(range(32)) if signed else None
+    first = _scripted_run(tmp_path / "a.tlog", key)
+    second = _scripted_run(tmp_path / "b.tlog", key)
     a, b = (tmp_path / "a.tlog").read_bytes(), (tmp_path / "b.tlog").read_bytes()
     print(f"tlog {len(a)} B, {first.link._tlog.count} records, sim time {first.now():.2f} s")
     assert len(a) > 10_000 and a == b
     assert first.ap.vehicle.position_m.tolist() == second.ap.vehicle.position_m.tolist()
+    assert first.ap.counters["bad_data"] == 0 and first.link.status().bad_packets == 0
+    assert first.link.release_reason == "disengaged" and not first.ap.armed
     assert threading.active_count() == threads
 
 

@@ -130,7 +130,8 @@ class ArduSubLink:
         connection: an already-open pymavlink ``mavfile`` (e.g. one end of
             ``memory.memory_pair()``) used instead of opening ``url``, which then only names
             it; never reopened; closed by ``close()``. Its source system must be our
-            ``gcs_sysid``.
+            ``gcs_sysid``. Signing set up on it already is kept (``signing_key_file`` is
+            applied only to a connection without).
 
     Raises:
         ValueError: for a driver or connection on a ``.tlog`` replay, or a connection that
@@ -282,7 +283,9 @@ class ArduSubLink:
         conn = self._given_conn
         if conn is None:
             return open_connection(self.url, self.cfg, self._key)
-        if self._key is not None:
+        if self._key is not None and conn.mav.signing.secret_key is None:
+            # (a caller that set signing up itself keeps its initial timestamp and link id:
+            # pymavlink's defaults come from the wall clock and a process-wide counter)
             conn.setup_signing(self._key, sign_outgoing=True, allow_unsigned_callback=None)
         return conn
 
