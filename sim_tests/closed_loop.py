@@ -1,14 +1,18 @@
 """The closed loop in simulation: the real runtime flying the simulated ArduSub over MAVLink.
 
-``run_closed_loop(cfg, seed)`` builds the world of a scenario, serves a ``SimAutopilot`` on a
-free loopback UDP port, connects the bridge's ``ArduSubLink`` to it exactly as to a vehicle, and
-runs ``bridge.runtime.Runtime`` until the mission completes or the scenario's time is up.
+``run_closed_loop(cfg, seed)`` builds the world of a scenario and a ``SimAutopilot``, connects the
+bridge's ``ArduSubLink`` to it over a pair of in-memory MAVLink connections (real MAVLink 2
+bytes, parsed and checked as from a socket), and runs ``bridge.runtime.Runtime`` (the control
+core of every entry point) until the mission completes or the scenario's time is up.
 
-Time: everything reads one ``SimClock``, a wall clock scaled by ``rate`` (sim seconds per wall
-second), so the link's timeouts, the autopilot's failsafes and the runtime's watchdogs all count
-sim seconds while a run finishes ``rate`` times faster than real time. The world (vehicle, fish,
-camera) is stepped on its own thread in fixed sim-time steps; the runtime ticks at its rate on the
-same clock; MAVLink runs between them over real sockets.
+Time and threads: none but the simulation's own. ``SimWorld`` steps the world, the autopilot and
+the link's receive and keep-alive duties in fixed physics steps on the calling thread; the
+runtime ticks at its rate by letting the world run until its next tick (``SimWorld.sleep``), and
+the link's waits (acknowledgements, confirmations) step the world too. The link's timeouts, the
+autopilot's failsafes, the controller's watchdogs and the planner's budget all count sim time or
+solver work (the planner's wall-clock budget is off here), so the same scenario, seed and config
+give the same run, whatever else the machine is doing. ``ClosedLoopConfig.rate`` only paces wall
+time.
 
 Perception: by default the observation model's boxes (left and right images) go through the
 real perception code minus the detector (ByteTrack on the left boxes, epipolar association,
@@ -26,9 +30,9 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -37,8 +41,10 @@ import numpy as np
 
 from bridge.mavlink.ardusub import ArduSubLink
 from bridge.mavlink.config import MavlinkConfig
+from bridge.mavlink.memory import MemoryConnection, memory_pair
 from bridge.recording import McapRecorder
-from bridge.runtime import Runtime, RuntimeConfig, TickReport
+from bridge.runtime import Runtime, TickReport
+from control import RuntimeConfig
 from estimation import FishTracker
 from estimation.config import TrackerConfig
 from fishaware.config import spec
@@ -54,70 +60,12 @@ from planner.mpc import Planner
 from sim_tests.autopilot.config import SimAutopilotConfig
 from sim_tests.autopilot.endpoint import SimAutopilot
 from sim_tests.autopilot.modes import SubMode
-from sim_tests.autopilot.server import bound_port, open_endpoint
+from sim_tests.autopilot.received import CommandLog
 from sim_tests.fish_geometry import caudal_fin_centre
 from sim_tests.metrics import MetricsRecorder
 from sim_tests.scenario import ScenarioConfig
 from sim_tests.tracking_metrics import TrackingMetricsAccumulator
 from sim_tests.world import World
-
-
-class SimClock:
-    """Sim time advanced by the world thread, in lockstep with the runtime's ticks.
-
-    The world thread calls ``advance(dt)`` after each physics step; it may step only while
-    ``can_advance(dt)``: no faster than ``max_rate`` sim seconds per wall second, and never past
-    the gate the runtime opened with its last ``sleep``. So a slow tick (a long solve on a busy
-    CPU) stretches wall time, not sim time: the runtime ticks at exactly its rate in sim time and
-    runs are comparable across machines. Before the runtime's loop starts the gate is open.
-    Everything else (link stamps and timeouts, autopilot failsafes) reads ``now()``.
-    """
-
-    def __init__(self, max_rate: float) -> None:
-        if not max_rate > 0:
-            raise ValueError(f"SimClock.max_rate: expected > 0, found {max_rate}")
-        self.rate = max_rate
-        self._t = 0.0
-        self._gate = math.inf
-        self._wall0 = time.monotonic()
-        self._cv = threading.Condition()
-        self.closed = False
-
-    def now(self) -> float:
-        """Sim time, s."""
-        return self._t
-
-    def can_advance(self, dt_s: float) -> bool:
-        """Whether the world may step ``dt_s`` now (gate and pacing)."""
-        t = self._t + dt_s
-        return t <= self._gate + 1e-9 and t <= (time.monotonic() - self._wall0) * self.rate
-
-    def advance(self, dt_s: float) -> None:
-        """The world stepped ``dt_s``."""
-        with self._cv:
-            self._t += dt_s
-            self._cv.notify_all()
-
-    def sleep(self, sim_s: float) -> None:
-        """Let the world run ``sim_s`` sim seconds, and wait until it has."""
-        with self._cv:
-            target = self._t + max(sim_s, 0.0)
-            self._gate = target
-            while self._t < target - 1e-9 and not self.closed:
-                self._cv.wait(0.05)
-
-    def open_gate(self) -> None:
-        """Let the world run freely (outside the runtime's loop)."""
-        with self._cv:
-            self._gate = math.inf
-            self._cv.notify_all()
-
-    def close(self) -> None:
-        """Release any sleeper (shutdown)."""
-        with self._cv:
-            self.closed = True
-            self._gate = math.inf
-            self._cv.notify_all()
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,10 +91,6 @@ class Faults:
     )
 
 
-def _drop(buf: bytes) -> None:
-    """A transmitter that sends nothing (the downlink of a telemetry-loss fault)."""
-
-
 def _in(window: tuple[float, float] | None, t: float) -> bool:
     return window is not None and window[0] <= t < window[1]
 
@@ -155,7 +99,9 @@ def _in(window: tuple[float, float] | None, t: float) -> bool:
 class ClosedLoopConfig:
     """How the simulated closed loop runs."""
 
-    rate: float = spec(3.0, 0.1, 50.0, "sim seconds per wall second")
+    rate: float = spec(
+        0.0, 0.0, 1000.0, "at most this many sim seconds per wall second (0: as fast as it goes)"
+    )
     perception: Literal["observation_model", "render"] = spec(
         "observation_model", doc="boxes from the observation model, or rendered images"
     )
@@ -167,23 +113,20 @@ class ClosedLoopConfig:
 
 
 class SimObservationSource:
-    """Observations produced on the world thread, handed to the runtime when their time comes."""
+    """Observations the world's camera produced, handed to the runtime when their time comes."""
 
     def __init__(self) -> None:
         self._q: deque[FishObservations] = deque()
-        self._lock = threading.Lock()
 
     def push(self, obs: FishObservations) -> None:
         """Queue one frame's observations."""
-        with self._lock:
-            self._q.append(obs)
+        self._q.append(obs)
 
     def poll(self, now_s: float) -> list[FishObservations]:
         """Every queued frame stamped at or before ``now_s``."""
         out: list[FishObservations] = []
-        with self._lock:
-            while self._q and self._q[0].stamp_s <= now_s:
-                out.append(self._q.popleft())
+        while self._q and self._q[0].stamp_s <= now_s:
+            out.append(self._q.popleft())
         return out
 
 
@@ -224,8 +167,9 @@ class _FaultyPlanner:
             if bad.size == 0:
                 bad = np.full((1, len(fish.times_s), 3), np.nan)
                 return FishForecast(
-                    fish.stamp_s, fish.times_s, [999], bad,
-                    np.tile(np.eye(3), (1, len(fish.times_s), 1, 1)), np.zeros((1, 3)), [0.44], [1],
+                    fish.stamp_s, fish.times_s, np.array([999]), bad,
+                    np.tile(np.eye(3), (1, len(fish.times_s), 1, 1)), np.zeros((1, 3)),
+                    np.array([0.44]), np.array([1]),
                 )  # fmt: skip
             bad[:] = np.nan
             return dataclasses.replace(fish, position_m=bad)
@@ -240,7 +184,11 @@ class _FaultyPlanner:
 
 @dataclass
 class ClosedLoopResult:
-    """What a closed-loop run leaves: metrics, per-step recorder, runtime ticks, events."""
+    """What a closed-loop run leaves: metrics, recorder, ticks, events, commands received.
+
+    ``autopilot_commands`` holds every command-bearing message the simulated autopilot
+    received, counted at the vehicle's end of the link.
+    """
 
     metrics: dict[str, Any]
     recorder: MetricsRecorder
@@ -249,121 +197,93 @@ class ClosedLoopResult:
     autopilot_events: list[tuple[float, str]]
     runtime_events: list[tuple[float, str, str]]
     truth: list[tuple[float, np.ndarray, np.ndarray]]
+    autopilot_commands: CommandLog
 
 
-#: The world runs at most this far (sim s) ahead of the last message the link took in.
-RECEIVER_LAG_S = 0.25
-#: ... waiting at most this long (wall s) per step for it.
-RECEIVER_WAIT_S = 0.5
+class SimWorld:
+    """The world, the simulated autopilot and the bridge's link, stepped in lockstep on one thread.
 
-
-class _WorldThread:
-    """Steps autopilot + world in fixed sim steps, keeping up with the sim clock."""
+    ``step()`` advances everything by one physics step ``physics_dt_s``: faults, the autopilot
+    (which reads what the link sent, moves the vehicle and sends its telemetry), the fish, the
+    current and the metrics at the scenario's step, the camera at its frame rate, then the link
+    reads what the autopilot sent (``ArduSubLink.pump``). The time is ``k * physics_dt_s`` after
+    ``k`` steps, on no other clock, so the same scenario, seed and config give the same run on any
+    machine, however busy. ``sleep(s)`` steps until ``s`` has passed (the runtime's pacing), and is
+    the link's driver while it waits for an acknowledgement. ``rate`` (sim seconds per wall
+    second, 0: as fast as the machine goes) only paces wall time, never what is decided.
+    """
 
     def __init__(
         self,
         world: World,
         autopilot: SimAutopilot,
-        clock: SimClock,
+        autopilot_end: MemoryConnection,
         source: SimObservationSource,
         recorder: MetricsRecorder,
         cfg: ClosedLoopConfig,
-        perceive: Any,
-        progress: Any,
+        perceive: Callable[[float], FishObservations | None],
+        progress: Callable[[], float],
     ) -> None:
-        self.world, self.ap, self.clock, self.source = world, autopilot, clock, source
+        self.world, self.ap, self.source = world, autopilot, source
         self.recorder, self.cfg, self.perceive, self.progress = recorder, cfg, perceive, progress
-        self.stop = threading.Event()
-        self.lock = threading.Lock()
-        self.error: BaseException | None = None
-        self.t_s = 0.0
+        self.dt_s = cfg.physics_dt_s
+        self.steps = 0
         self.frames = 0
         self.truth: list[tuple[float, np.ndarray, np.ndarray]] = []
-        self._rng = np.random.default_rng(world.seed + 7919)
-        self._next_frame_s = 0.0
         self.recording = True
-        self.env_dt = max(world.cfg.dt_s, cfg.physics_dt_s)
-        self._next_env_s = self.env_dt
-        self._last_env_s = 0.0
+        self.link: ArduSubLink | None = None
+        self._end = autopilot_end
+        self._rng = np.random.default_rng(world.seed + 7919)
+        self._env_every = max(1, round(max(world.cfg.dt_s, self.dt_s) / self.dt_s))
+        self._frame_dt_s = 1.0 / world.cfg.rig.fps
+        self._next_frame_s = 0.0
         self._reboot_done = False
         self._pilot_done = False
-        self._conn = autopilot.connection
-        self._write = self._conn.write
-        #: the bridge's link, once connected: the world waits for its receiver (see _loop)
-        self.link: ArduSubLink | None = None
-        self.receiver_waits = 0
-        self._wait_wall = 0.0
-        self.thread = threading.Thread(target=self._run, name="sim-world", daemon=True)
+        self._wall0 = time.monotonic()
 
-    def _run(self) -> None:
-        try:
-            self._loop()
-        except BaseException as exc:  # surfaced by run_closed_loop
-            self.error = exc
+    def now(self) -> float:
+        """Sim time, s."""
+        return self.steps * self.dt_s
 
-    def _loop(self) -> None:
-        dt = self.cfg.physics_dt_s
-        faults = self.cfg.faults
-        frame_dt = 1.0 / self.world.cfg.rig.fps
-        while not self.stop.is_set():
-            if not self.clock.can_advance(dt):
-                time.sleep(0.0005)
-                continue
-            t = self.t_s + dt
-            rebooting = (
-                faults.autopilot_reboot_at_s is not None
-                and faults.autopilot_reboot_at_s
-                <= t
-                < faults.autopilot_reboot_at_s + faults.reboot_duration_s
-            )
-            mute = _in(faults.telemetry_loss_s, t)
-            if not (mute or rebooting) and self._receiver_behind():
-                continue
-            with self.lock:
-                self._faults(t)
-                # reboot: deaf and mute; telemetry loss: the downlink only (commands still land)
-                self.ap.connection = None if rebooting else self._conn
-                self._conn.write = _drop if mute else self._write
-                self.ap.step(t, dt)
-                self.t_s = t
-                if t + 1e-9 >= self._next_env_s:  # fish, current and metrics at the scenario's dt
-                    env_dt = t - self._last_env_s
-                    self._last_env_s = t
-                    self._next_env_s += self.env_dt
-                    w = self.world
-                    w.step_environment(env_dt)
-                    if self.recording:  # the run's metrics end when the runtime's loop ends
-                        self.recorder.record(
-                            t, env_dt, w.vehicle_shape(), w.vehicle.yaw_rad, w.school,
-                            w.static_objects, self.progress(),
-                        )  # fmt: skip
-                if t + 1e-9 >= self._next_frame_s:
-                    self._next_frame_s += frame_dt
-                    self._camera(t)
-            self.clock.advance(dt)
+    def sleep(self, sim_s: float) -> None:
+        """Step the world until ``sim_s`` sim seconds have passed (at least one step)."""
+        for _ in range(max(1, round(sim_s / self.dt_s))):
+            self.step()
 
-    def _receiver_behind(self) -> bool:
-        """Whether to wait (wall time) for the link's receiver thread before stepping.
-
-        Sim time runs up to ``rate`` times faster than wall time, so the link's 0.8 s
-        link-lost timeout is 0.1 s of wall time at rate 8: a receiver thread starved of the
-        GIL on a busy host would see the autopilot go quiet that a real one hears. While the
-        autopilot is talking, the world does not step more than ``RECEIVER_LAG_S`` of sim time
-        past the last message the link has taken in (waiting at most ``RECEIVER_WAIT_S`` of
-        wall time per step, so a dead receiver cannot freeze the sim).
-        """
-        link = self.link
-        if link is None or not math.isfinite(link.last_heard_s):
-            return False
-        if self.clock.now() - link.last_heard_s <= RECEIVER_LAG_S:
-            self._wait_wall = 0.0
-            return False
-        if self._wait_wall >= RECEIVER_WAIT_S:
-            return False
-        self.receiver_waits += 1
-        time.sleep(0.001)
-        self._wait_wall += 0.001
-        return True
+    def step(self) -> None:
+        """One physics step of everything (see the class docstring)."""
+        self.steps += 1
+        t, dt = self.now(), self.dt_s
+        f = self.cfg.faults
+        rebooting = (
+            f.autopilot_reboot_at_s is not None
+            and f.autopilot_reboot_at_s <= t < f.autopilot_reboot_at_s + f.reboot_duration_s
+        )
+        self._faults(t)
+        # reboot: deaf and mute (what was sent to it is lost); telemetry loss: the downlink only
+        self.ap.connection = None if rebooting else self._end
+        if rebooting:
+            self._end.inbox.clear()
+        self._end.muted = _in(f.telemetry_loss_s, t)
+        self.ap.step(t, dt)
+        if self.steps % self._env_every == 0:  # fish, current and metrics at the scenario's dt
+            env_dt = self._env_every * dt
+            w = self.world
+            w.step_environment(env_dt)
+            if self.recording:  # the run's metrics end when the runtime's loop ends
+                self.recorder.record(
+                    t, env_dt, w.vehicle_shape(), w.vehicle.yaw_rad, w.school,
+                    w.static_objects, self.progress(),
+                )  # fmt: skip
+        if t + 1e-9 >= self._next_frame_s:
+            self._next_frame_s += self._frame_dt_s
+            self._camera(t)
+        if self.link is not None:
+            self.link.pump()
+        if self.cfg.rate > 0:
+            ahead = t / self.cfg.rate - (time.monotonic() - self._wall0)
+            if ahead > 0:
+                time.sleep(ahead)
 
     def _faults(self, t: float) -> None:
         f = self.cfg.faults
@@ -418,10 +338,15 @@ def _fins_in_view(world: World) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _planner_config(cfg: ScenarioConfig, base: PlannerConfig) -> PlannerConfig:
-    """The planner's pen and depth limits from the scenario (one source of truth)."""
+    """The planner's pen and depth limits from the scenario (one source of truth).
+
+    The wall-clock solve budget is off in simulation: the work budget
+    (``max_admm_iterations_per_tick``) decides, so a busy machine changes no decision.
+    """
     return dataclasses.replace(
         base,
-        pen_centre_m=tuple(cfg.pen.centre_m),
+        time_budget_s=0.0,
+        pen_centre_m=(float(cfg.pen.centre_m[0]), float(cfg.pen.centre_m[1])),
         pen_radius_m=cfg.pen.radius_m,
         max_depth_m=min(base.max_depth_m, cfg.pen.depth_m - 0.5),
     )
@@ -483,21 +408,23 @@ def run_closed_loop(
         obs = observations_from_detections(calib, left, dets.right, pcfg.depth)
         return dataclasses.replace(obs, stamp_s=t)
 
-    clock = SimClock(loop.rate)
-    conn = open_endpoint("udpin:127.0.0.1:0")
-    port = bound_port(conn)
-    ap = SimAutopilot(world.vehicle, loop.position_estimate, SimAutopilotConfig(), conn, 0.0)
-    runtime_holder: dict[str, Runtime] = {}
+    ap_end, link_end = memory_pair(f"{cfg.name}-{seed}")
+    ap = SimAutopilot(world.vehicle, loop.position_estimate, SimAutopilotConfig(), ap_end, 0.0)
+    holder: dict[str, Runtime] = {}
 
     def progress() -> float:
-        rt = runtime_holder.get("rt")
-        return 0.0 if rt is None or rt.mission is None else rt.mission.progress()
+        rt = holder.get("rt")
+        m = None if rt is None else rt.controller.mission
+        return 0.0 if m is None else m.progress()
 
-    wt = _WorldThread(world, ap, clock, source, recorder, loop, perceive, progress)
-    wt.thread.start()
+    sim = SimWorld(world, ap, ap_end, source, recorder, loop, perceive, progress)
     link_cfg = MavlinkConfig(path="auto" if loop.position_estimate else "manual")
     tlog = None if out_dir is None else out_dir / "link.tlog"
-    link = ArduSubLink(f"udpout:127.0.0.1:{port}", link_cfg, tlog_path=tlog, clock=clock.now)
+    link = ArduSubLink(
+        f"mem:{cfg.name}", link_cfg, tlog_path=tlog, clock=sim.now, driver=sim.step,
+        connection=link_end,
+    )  # fmt: skip
+    sim.link = link
     rec = None
     if out_dir is not None:
         rec = McapRecorder(out_dir / "run.mcap", {"scenario": cfg.name, "seed": str(seed)})
@@ -505,15 +432,7 @@ def run_closed_loop(
     scorer = TrackingMetricsAccumulator()
     wall0 = time.perf_counter()
     try:
-        try:
-            link.connect(timeout_s=60.0 if render_pipeline is not None else 30.0)
-        except Exception:
-            if wt.error is not None:
-                raise RuntimeError(
-                    f"closed loop: the world thread failed: {wt.error!r}"
-                ) from wt.error
-            raise
-        wt.link = link
+        link.connect(timeout_s=30.0)
         runtime = Runtime(
             runtime_cfg or RuntimeConfig(),
             link,
@@ -524,20 +443,17 @@ def run_closed_loop(
             rig,
             rec,
         )
-        runtime_holder["rt"] = runtime
-        # wait for telemetry at the requested rates before engaging
-        t_wait = clock.now() + 1.0
-        while clock.now() < t_wait or link.latest_state(1.0) is None:
-            clock.sleep(0.1)
-            if clock.now() > t_wait + 20.0:
+        holder["rt"] = runtime
+        # telemetry at the requested rates before engaging
+        sim.sleep(1.0)
+        while link.latest_state(1.0) is None:
+            sim.sleep(0.1)
+            if sim.now() > 21.0:
                 raise RuntimeError("closed loop: no telemetry from the simulated autopilot")
-        clock.open_gate()  # the world runs freely while the link arms and sets the mode
         runtime.engage(timeout_s=15.0)
         done_at: list[float] = []
 
         def until(r: TickReport) -> bool:
-            if wt.error is not None:
-                return True
             if r.progress >= 1.0 and not done_at:
                 done_at.append(r.now_s)
             if done_at and r.now_s - done_at[0] >= loop.end_on_complete_s:
@@ -546,45 +462,48 @@ def run_closed_loop(
 
         def tick(r: TickReport) -> None:
             ticks.append(r)
-            # lockstep: the world waits at the gate while the runtime ticks, so this is the
-            # world at r.now_s (fish the camera could see: in the left image, within range)
+            # lockstep: this is the world at r.now_s (fish the camera could see: in the left
+            # image, within range)
             fid, fin = _fins_in_view(world)
-            scorer.add(runtime.tracks, fid, fin)
+            scorer.add(runtime.controller.tracks, fid, fin)
             if on_tick is not None:
                 on_tick(r)
 
-        runtime.run(clock.now, clock.sleep, until=until, on_tick=tick)
-        wt.recording = False
-        clock.open_gate()
-        link.stop()
-        clock.sleep(0.3)
-        with wt.lock:
-            end_state = (ap.armed, ap.mode.name)
-        with contextlib.suppress(Exception):  # best effort; end_armed in the metrics tells
-            link.disarm(timeout_s=3.0)
+        runtime.run(sim.now, sim.sleep, until=until, on_tick=tick)
+        sim.recording = False
+        ours = runtime.controller.engaged  # after a pilot's takeover: nothing more from us
+        if ours:
+            link.stop()
+        sim.sleep(0.3)
+        end_state = (ap.armed, ap.mode.name)
+        if ours:
+            with contextlib.suppress(Exception):  # best effort; end_armed in the metrics tells
+                link.disarm(timeout_s=3.0)
     finally:
-        clock.close()
-        wt.stop.set()
-        wt.thread.join(timeout=5.0)
         link.close()
-        conn.close()
         if rec is not None:
             rec.close()
-    if wt.error is not None:
-        raise RuntimeError(f"closed loop: the world thread failed: {wt.error!r}") from wt.error
     wall = time.perf_counter() - wall0
-    complete = runtime.mission is not None and runtime.mission.progress() >= 1.0
+    mission = runtime.controller.mission
+    complete = mission is not None and mission.progress() >= 1.0
     metrics = recorder.result(world.school, seed, wall, complete, world.static_objects)
     metrics["controller"] = "closed_loop" if loop.fish_aware else "closed_loop_fish_unaware"
     metrics.update(scorer.result().as_dict())
-    metrics["closed_loop"] = _loop_metrics(runtime, ticks, loop, wt, end_state)
+    metrics["closed_loop"] = _loop_metrics(runtime, ticks, loop, end_state)
     metrics["closed_loop"]["perception"] = (  # the report names the route the run really used
         "observation_model"
         if render_pipeline is None
         else f"render/{render_pipeline.perception.cfg.route}"
     )
     return ClosedLoopResult(
-        metrics, recorder, world, ticks, list(ap.events), list(runtime.supervisor.events), wt.truth
+        metrics,
+        recorder,
+        world,
+        ticks,
+        list(ap.events),
+        list(runtime.controller.supervisor.events),
+        sim.truth,
+        ap.commands,
     )
 
 
@@ -592,14 +511,20 @@ def _loop_metrics(
     rt: Runtime,
     ticks: list[TickReport],
     loop: ClosedLoopConfig,
-    wt: _WorldThread,
     end: tuple[bool, str],
 ) -> dict[str, Any]:
     """The loop's own figures: command rate, planner timing and fallbacks, modes, latency."""
     stamps = np.array([r.now_s for r in ticks])
     sent = np.array([r.now_s for r in ticks if r.sent is not None])
     solve = np.array([r.plan.solve_time_s for r in ticks if r.plan is not None]) * 1e3
-    lat = np.array([r.perception_latency_s for r in ticks if math.isfinite(r.perception_latency_s)])
+    lat = np.array(
+        [
+            r.decision.perception_latency_s
+            for r in ticks
+            if math.isfinite(r.decision.perception_latency_s)
+        ]
+    )
+    c = rt.controller.counters
     active = [r for r in ticks if r.mode.value == "active"]
     gaps = np.diff(sent) if len(sent) > 1 else np.zeros(0)
     span = float(stamps[-1] - stamps[0]) if len(stamps) > 1 else 0.0
@@ -614,17 +539,17 @@ def _loop_metrics(
         "max_command_gap_s": float(gaps.max()) if len(gaps) else None,
         "solve_ms_median": float(np.median(solve)) if len(solve) else None,
         "solve_ms_p99": float(np.percentile(solve, 99)) if len(solve) else None,
-        "planner_fallbacks": rt.counters.planner_fallbacks,
+        "planner_fallbacks": c.planner_fallbacks,
         "perception_latency_s_median": float(np.median(lat)) if len(lat) else None,
-        "observation_frames": rt.counters.observation_frames,
-        "frames_without_pose": rt.counters.frames_without_pose,
-        "tracker_rejected": dict(rt.tracker.rejected),
+        "observation_frames": c.observation_frames,
+        "frames_without_pose": c.frames_without_pose,
+        "tracker_rejected": dict(rt.controller.tracker.rejected),
+        "decision_kinds": dict(c.kinds),
         "mode_fraction": {k: v / max(1, len(ticks)) for k, v in modes.items()},
-        "events": [list(e) for e in rt.supervisor.events],
+        "events": [list(e) for e in rt.controller.supervisor.events],
         "command_path": None if rt.command_path is None else rt.command_path.value,
         "fish_aware": loop.fish_aware,
         "clock_rate": loop.rate,
-        "receiver_waits": wt.receiver_waits,
         "end_armed": end[0],
         "end_mode": end[1],
     }

@@ -10,6 +10,7 @@ of the result is documented in ``docs/simulator.md``.
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -25,6 +26,29 @@ SCHEMA = "fishaware.sim.metrics/1"
 
 def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
+
+
+#: ``metrics.json`` keys that measure the machine, not the run (wall-clock timings, dotted for
+#: nested ones); every other key is the same for the same scenario, seed and config.
+WALL_CLOCK_KEYS = (
+    "wall_time_s",
+    "sim_real_time_factor",
+    "closed_loop.solve_ms_median",
+    "closed_loop.solve_ms_p99",
+)
+
+
+def reproducible_part(metrics: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``metrics`` without the wall-clock timings (``WALL_CLOCK_KEYS``)."""
+    out = copy.deepcopy(metrics)
+    for key in WALL_CLOCK_KEYS:
+        *parents, leaf = key.split(".")
+        node: Any = out
+        for p in parents:
+            node = node.get(p) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            node.pop(leaf, None)
+    return out
 
 
 class MetricsRecorder:

@@ -9,6 +9,7 @@ matrix and prints the table the SIL tests assert on.
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 from dataclasses import dataclass
 from typing import Any
@@ -17,6 +18,7 @@ import numpy as np
 
 from fishaware.mission import MissionConfig
 from planner.config import PlannerConfig
+from sim_tests.autopilot.received import MOTION_KINDS
 from sim_tests.closed_loop import ClosedLoopConfig, Faults, run_closed_loop
 from sim_tests.scenario import ScenarioConfig, load_scenario
 
@@ -87,7 +89,7 @@ def run_case(
     seed: int,
     fish_aware: bool = True,
     faults: Faults | None = None,
-    rate: float = 8.0,
+    rate: float = 0.0,
     keep_trace: bool = False,
     **loop: Any,
 ) -> dict[str, Any]:
@@ -113,6 +115,9 @@ def run_case(
                 float(np.linalg.norm(r.sent.velocity_m_s)) for r in res.ticks if r.sent is not None
             ],
             "reasons": [(r.now_s, r.plan.command.reason) for r in res.ticks if r.plan is not None],
+            "kinds": [(r.now_s, r.decision.kind.value) for r in res.ticks],
+            # what reached the vehicle: stamps of every stick / setpoint message it received
+            "motion_received_s": [c.stamp_s for c in res.autopilot_commands.received(MOTION_KINDS)],
         }
     return m
 
@@ -163,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the matrix (all cases, seeds 0-4 unless given) and print the table.
 
     ``--idle``: instead, the time below standoff of an idle vehicle at each case's start.
+    ``--json=FILE``: also write every run's metrics (without the wall-clock timings) to FILE,
+    to compare two runs of the matrix (they are identical: seeded runs reproduce).
     """
     args = sys.argv[1:] if argv is None else argv
     names = [a for a in args if a in CASES] or list(CASES)
@@ -177,12 +184,21 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
         return 0
+    json_out = next((a.split("=", 1)[1] for a in args if a.startswith("--json=")), None)
     print(header(), flush=True)
+    runs: list[dict[str, Any]] = []
     for name in names:
         for seed in seeds:
             aware = run_case(name, seed)
             base = run_case(name, seed, fish_aware=False)
+            runs += [aware, base]
             print(row(aware, base), flush=True)
+    if json_out is not None:
+        from sim_tests.metrics import reproducible_part
+
+        with open(json_out, "w", encoding="utf-8") as f:
+            json.dump([reproducible_part(m) for m in runs], f, sort_keys=True, indent=1)
+        print(f"metrics of {len(runs)} runs (wall-clock timings left out) written to {json_out}")
     return 0
 
 

@@ -39,6 +39,7 @@ class MemoryConnection(mavutil.mavfile):  # type: ignore[misc]
         self.inbox = bytearray()
         self.peer: MemoryConnection | None = None
         self.closed = False
+        self.muted = False  # a fault: what this end writes is lost (a dead downlink)
         self.bytes_written = 0
 
     def recv(self, n: int | None = None) -> bytes:
@@ -49,9 +50,9 @@ class MemoryConnection(mavutil.mavfile):  # type: ignore[misc]
         return data
 
     def write(self, buf: Any) -> None:
-        """Deliver ``buf`` to the peer's inbox (dropped once either end is closed)."""
+        """Deliver ``buf`` to the peer's inbox (dropped when muted or either end is closed)."""
         peer = self.peer
-        if self.closed or peer is None or peer.closed:
+        if self.closed or self.muted or peer is None or peer.closed:
             return
         data = bytes(buf)
         peer.inbox.extend(data)

@@ -9,7 +9,7 @@ seeds: [0, 1]
 loop: [closed_loop, open_loop]
 duration_s: null          # each scenario's own budget (net_inspection: 100 s)
 quick_duration_s: 30.0    # budget under --quick
-rate: 10.0                # at most 10 sim s per wall s; lockstep, so results do not depend on it
+rate: 0.0                 # at most this many sim s per wall s (0: as fast as it goes); results do not depend on it
 grid:
   standoff_body_lengths: [2.5, 3.8, 5.0]     # k_BL
   max_speed_horizontal_m_s: [0.3, 0.5]
