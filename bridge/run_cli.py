@@ -46,7 +46,7 @@ from bridge.runtime import Runtime, TickReport
 from control import RuntimeConfig, RuntimeMode
 from estimation import EstimationConfig, FishTracker
 from fishaware import rundir
-from fishaware.config import ConfigError, load, load_yaml, spec, to_mapping
+from fishaware.config import ConfigError, load_yaml, spec, to_mapping
 from fishaware.config import from_mapping as config_from_mapping
 from fishaware.mission import MissionConfig
 from fishaware.rig import StereoRigConfig, VehicleBodyConfig
@@ -118,7 +118,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--mission", type=Path, help="YAML mission (a 'mission' section or mapping)"
     )
-    parser.add_argument("--config", type=Path, help="YAML config (default: built-in defaults)")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        help="YAML config laid over fishaware/config/default.yaml (any subset of its keys)",
+    )
     parser.add_argument("--out", type=Path, default=Path("runs"), help="parent of the run folder")
     parser.add_argument("--leave-armed", action="store_true", help="do not disarm at the end")
     parser.add_argument(
@@ -137,32 +141,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _load_configs(args: argparse.Namespace) -> _Configs:
-    path = args.config
+    """default.yaml overlaid with ``--config`` (``bridge.settings``), then ``--mission``."""
+    from bridge.settings import load_settings  # bridge.settings imports RunConfig from here
 
-    def section(cls: type[Any], name: str) -> Any:
-        return load(cls, path, name) if path is not None else cls()
-
-    mission = section(MissionConfig, "mission")
+    s = load_settings(args.config)
+    mission = s.mission
     if args.mission is not None:
         data = load_yaml(args.mission)
         key = ""
         if isinstance(data, dict) and "mission" in data:
             data, key = data["mission"], "mission"
         mission = config_from_mapping(MissionConfig, data, str(args.mission), key)
-    mav = section(MavlinkConfig, "mavlink")
+    mav = s.mavlink
     if args.signing_key is not None:
         mav = replace(mav, signing_key_file=str(args.signing_key))
     return _Configs(
-        section(StereoRigConfig, "rig"),
-        section(VehicleBodyConfig, "vehicle_body"),
+        s.rig,
+        s.vehicle_body,
         mission,
-        section(EstimationConfig, "estimation"),
-        section(PerceptionConfig, "perception"),
-        section(PlannerConfig, "planner"),
-        section(RuntimeConfig, "runtime"),
+        s.estimation,
+        s.perception,
+        s.planner,
+        s.runtime,
         mav,
-        section(RunConfig, "run"),
-        section(RoutesConfig, "perception_routes"),
+        s.run,
+        s.perception_routes,
     )
 
 

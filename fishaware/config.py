@@ -9,8 +9,10 @@ turns a YAML mapping into such a dataclass, recursively, and reports the first p
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import types
 import typing
+from collections.abc import Iterable, Mapping, Sequence
 from enum import Enum
 from pathlib import Path
 from typing import Any, TypeVar, get_args, get_origin
@@ -21,14 +23,116 @@ T = TypeVar("T")
 
 
 class ConfigError(ValueError):
-    """A config value a user must fix: file, key path, expectation and finding in one sentence."""
+    """A config value a user must fix: file, key path, expectation and finding in one sentence.
 
-    def __init__(self, source: str, key_path: str, expected: str, found: object) -> None:
+    Args:
+        source: the file (or URL, or option) the value came from.
+        key_path: dotted path of the key, list items as ``[i]`` (``""``: the whole file).
+        expected: what a valid value is.
+        found: the value found.
+        detail: the sentence after ``source:`` when ``expected, found`` is not the best wording
+            (default ``"<key_path>: expected <expected>, found <found!r>"``).
+    """
+
+    def __init__(
+        self,
+        source: str,
+        key_path: str,
+        expected: str,
+        found: object,
+        detail: str | None = None,
+    ) -> None:
         self.source = source
         self.key_path = key_path
         self.expected = expected
         self.found = found
-        super().__init__(f"{source}: {key_path or '<root>'}: expected {expected}, found {found!r}")
+        self.detail = (
+            detail
+            if detail is not None
+            else f"{key_path or '<root>'}: expected {expected}, found {found!r}"
+        )
+        super().__init__(f"{source}: {self.detail}")
+
+    def with_source(self, source: str) -> ConfigError:
+        """The same error attributed to another file (a merged mapping's value came from it)."""
+        return ConfigError(source, self.key_path, self.expected, self.found, self.detail)
+
+
+class UnknownKeyError(ConfigError):
+    """A key that is not one of the known ones, with the closest known keys as suggestions.
+
+    The message leads with the suggestions (``difflib`` similarity, then the known keys that
+    contain the given one or that it contains, then a key of that name one level down) and
+    lists the known keys only when nothing is close, at most ``_MAX_LISTED`` of them.
+
+    Attributes:
+        suggestions: the suggested keys, best first (may be empty); a key one level down is
+            given as ``"section.key"``.
+        known: every known key, sorted.
+    """
+
+    def __init__(
+        self,
+        source: str,
+        key_path: str,
+        key: object,
+        known: Iterable[str],
+        nested: Mapping[str, Iterable[str]] | None = None,
+    ) -> None:
+        self.known = tuple(sorted(known))
+        self.suggestions = suggest_keys(str(key), self.known, nested or {})
+        if self.suggestions:
+            alts = [repr(s) for s in self.suggestions]
+            said = alts[0] if len(alts) == 1 else ", ".join(alts[:-1]) + " or " + alts[-1]
+            hint = f"did you mean {said}?"
+        elif len(self.known) <= _MAX_LISTED:
+            hint = "expected one of " + ", ".join(self.known)
+        else:
+            shown = ", ".join(self.known[:_MAX_LISTED])
+            hint = f"expected one of {shown} (and {len(self.known) - _MAX_LISTED} more)"
+        super().__init__(
+            source,
+            key_path,
+            "one of the known keys " + ", ".join(self.known),
+            key,
+            f"{key_path or '<root>'}: unknown key; {hint}",
+        )
+
+
+_MAX_LISTED = 8
+_NEAR_BEST = 0.1
+
+
+def suggest_keys(
+    key: str, known: Sequence[str], nested: Mapping[str, Iterable[str]] | None = None, n: int = 3
+) -> tuple[str, ...]:
+    """The known keys a user most likely meant by ``key``, best first (at most ``n``).
+
+    Args:
+        key: the unknown key as written.
+        known: the valid keys at that level.
+        nested: ``{section: its keys}`` for the mapping-valued keys at that level: a key of
+            exactly this name one level down is suggested as ``"section.key"`` (a key written
+            one level too high).
+        n: most suggestions.
+    """
+    lowered = {k.lower(): k for k in known}
+    low = key.lower()
+    ratio = {c: difflib.SequenceMatcher(None, low, c).ratio() for c in lowered}
+    # A key whose words are all in a known key ("max_speed_m_s", "standoff") is a short form.
+    words = set(low.split("_")) - {""}
+    longer = [c for c in lowered if len(low) >= 3 and words <= set(c.split("_"))]
+    if 0 < len(longer) <= n:
+        found = [lowered[c] for c in sorted(longer, key=lambda c: -ratio[c])]
+    else:
+        close = difflib.get_close_matches(low, list(lowered), n=len(lowered), cutoff=0.6)
+        # Only the near-best: a one-letter typo should name one key, not three.
+        found = [lowered[c] for c in close if ratio[c] >= ratio[close[0]] - _NEAR_BEST][:n]
+    if not found and len(key) >= 3:
+        found = [k for k in known if low in k.lower() or (len(k) >= 3 and k.lower() in low)][:n]
+    if not found:
+        found = [f"{sec}.{key}" for sec, keys in (nested or {}).items() if key in set(keys)][:n]
+    return tuple(found)
 
 
 def spec(
@@ -154,12 +258,15 @@ def from_mapping(cls: type[T], data: Any, source: str = "<config>", path: str = 
         raise ConfigError(source, path, "a mapping", data)
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     hints = typing.get_type_hints(cls)
-    unknown = sorted(set(data) - set(fields))
+    unknown = [k for k in data if k not in fields]
     if unknown:
         key = f"{path}.{unknown[0]}" if path else str(unknown[0])
-        raise ConfigError(
-            source, key, "one of the known keys " + ", ".join(sorted(fields)), unknown[0]
-        )
+        nested = {
+            name: [f.name for f in dataclasses.fields(tp)]
+            for name, tp in hints.items()
+            if isinstance(tp, type) and dataclasses.is_dataclass(tp)
+        }
+        raise UnknownKeyError(source, key, unknown[0], fields, nested)
     kwargs: dict[str, Any] = {}
     for name, value in data.items():
         key = f"{path}.{name}" if path else name

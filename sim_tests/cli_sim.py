@@ -60,7 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rate", type=float, default=5.0, help="closed loop: most sim seconds per wall second"
     )
-    parser.add_argument("--config", default=None, help="component config YAML (default shipped)")
+    parser.add_argument(
+        "--config", default=None, help="config YAML laid over fishaware/config/default.yaml"
+    )
 
 
 def new_run_dir(parent: Path, scenario: str, seed: int, now: datetime) -> Path:
@@ -79,12 +81,10 @@ def _summary(name: str, seed: int, m: dict[str, Any]) -> str:
     )
 
 
-def _closed(args: argparse.Namespace, cfg: Any, seed: int, duration: float, out: Path,
-            aware: bool, bar: Any) -> Any:  # fmt: skip
-    from bridge.settings import load_settings
+def _closed(args: argparse.Namespace, comps: Any, cfg: Any, seed: int, duration: float,
+            out: Path, aware: bool, bar: Any) -> Any:  # fmt: skip
     from sim_tests.closed_loop import ClosedLoopConfig, run_closed_loop
 
-    comps = load_settings(args.config)
     loop = ClosedLoopConfig(
         rate=args.rate,
         perception="render" if args.render else "observation_model",
@@ -122,16 +122,15 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         cfg = load_scenario(args.scenario)
-        if args.config is not None:
-            from bridge.settings import load_settings
+        from bridge.settings import load_settings
 
-            settings = load_settings(args.config)
-            if args.render:  # the rendered loop's depth route needs its model files
-                from perception.runner import check_route_models
+        # default.yaml overlaid with --config: the same loader as run, tune and ros launch
+        settings = load_settings(args.config)
+        if args.render:  # the rendered loop's depth route needs its model files
+            from perception.runner import check_route_models
 
-                check_route_models(
-                    settings.perception, settings.perception_routes, str(args.config)
-                )
+            src = "default config" if args.config is None else str(args.config)
+            check_route_models(settings.perception, settings.perception_routes, src)
     except ConfigError as exc:
         print(f"fishaware sim: {exc}", file=sys.stderr)
         return 2
@@ -164,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
             if args.open_loop:
                 res = run_scenario(cfg, seed, duration, on_step=bar.update)
             else:
-                res = _closed(args, cfg, seed, duration, sub, aware, bar)
+                res = _closed(args, settings, cfg, seed, duration, sub, aware, bar)
         write_run(res, sub, plots=not args.no_plots)
         print(_summary(cfg.name, seed, res.metrics))
         runs.append((label, sub, res))

@@ -4,7 +4,15 @@ from typing import Literal
 
 import pytest
 
-from fishaware.config import ConfigError, from_mapping, load, spec, to_mapping
+from fishaware.config import (
+    ConfigError,
+    UnknownKeyError,
+    from_mapping,
+    load,
+    spec,
+    suggest_keys,
+    to_mapping,
+)
 from fishaware.mission import MissionConfig
 from fishaware.rig import StereoRigConfig, VehicleBodyConfig
 
@@ -33,7 +41,6 @@ def test_defaults_and_values():
 @pytest.mark.parametrize(
     ("data", "key", "expected", "found"),
     [
-        ({"rat_hz": 1}, "rat_hz", "one of the known keys", "rat_hz"),
         ({"rate_hz": "fast"}, "rate_hz", "a number", "fast"),
         ({"rate_hz": 0.0}, "rate_hz", "a value in (0.0, 100.0]", 0.0),
         ({"count": 2.5}, "count", "an integer", 2.5),
@@ -51,6 +58,74 @@ def test_errors_name_key_expected_and_found(data, key, expected, found):
     assert e.source == "cfg.yaml" and e.key_path == key
     assert expected in e.expected and e.found == found
     assert str(e).startswith(f"cfg.yaml: {key}: expected ")
+
+
+@dataclass(frozen=True)
+class Wide:
+    standoff_body_lengths: float = spec(3.8)
+    standoff_no_worse_than_hold: bool = spec(True)
+    hard_min_body_lengths: float = spec(1.0)
+    max_speed_horizontal_m_s: float = spec(0.5)
+    max_speed_vertical_m_s: float = spec(0.3)
+    approach_speed_m_s: float = spec(0.2)
+    blind_speed_m_s: float = spec(0.1)
+    crowd_speed_m_s: float = spec(0.03)
+    horizon_s: float = spec(4.0)
+    inner: Inner = spec(Inner())
+
+
+@pytest.mark.parametrize(
+    ("key", "message"),
+    [
+        # a typo names the one closest key, not a list
+        ("standof_body_lengths", "did you mean 'standoff_body_lengths'?"),
+        ("Max_Speed_Horizontal_m_s", "did you mean 'max_speed_horizontal_m_s'?"),
+        # a short form names the keys it abbreviates
+        ("max_speed_m_s", "did you mean 'max_speed_vertical_m_s' or 'max_speed_horizontal_m_s'?"),
+        ("standoff", "did you mean 'standoff_body_lengths' or 'standoff_no_worse_than_hold'?"),
+        # a key one level too high
+        ("gain", "did you mean 'inner.gain'?"),
+        # nothing close: at most 8 keys listed, and how many more there are
+        ("zzz", "expected one of approach_speed_m_s, blind_speed_m_s, crowd_speed_m_s, "
+                "hard_min_body_lengths, horizon_s, inner, max_speed_horizontal_m_s, "
+                "max_speed_vertical_m_s (and 2 more)"),
+    ],
+)  # fmt: skip
+def test_unknown_key_suggests_the_closest_keys_first(key, message):
+    with pytest.raises(UnknownKeyError) as err:
+        from_mapping(Wide, {"horizon_s": 2.0, key: 1.0}, "cfg.yaml", "planner")
+    e = err.value
+    print(e)
+    assert str(e) == f"cfg.yaml: planner.{key}: unknown key; {message}"
+    assert isinstance(e, ConfigError) and e.key_path == f"planner.{key}" and e.found == key
+    assert e.expected.startswith("one of the known keys approach_speed_m_s, blind_speed_m_s")
+    assert len(e.known) == 10
+
+
+def test_unknown_key_in_a_small_mapping_lists_every_key_and_moves_with_its_source():
+    with pytest.raises(UnknownKeyError) as err:
+        from_mapping(Outer, {"cout": 2}, "a.yaml")
+    assert str(err.value) == "a.yaml: cout: unknown key; did you mean 'count'?"
+    moved = err.value.with_source("b.yaml")
+    assert str(moved) == "b.yaml: cout: unknown key; did you mean 'count'?"
+    assert (moved.key_path, moved.found) == ("cout", "cout")
+    with pytest.raises(UnknownKeyError) as err:
+        from_mapping(Outer, {"qq": 2}, "a.yaml")
+    assert (
+        str(err.value)
+        == "a.yaml: qq: unknown key; expected one of count, inner, offsets_m, rate_hz"
+    )
+    # the first unknown key in file order is the one reported
+    with pytest.raises(UnknownKeyError, match=r"a.yaml: zz: "):
+        from_mapping(Outer, {"zz": 1, "aa": 2}, "a.yaml")
+
+
+def test_suggest_keys_known_answers():
+    known = ["rate_hz", "count", "offsets_m"]
+    assert suggest_keys("rate", known) == ("rate_hz",)
+    assert suggest_keys("offset_m", known) == ("offsets_m",)
+    assert suggest_keys("xyz", known) == ()
+    assert suggest_keys("gain", known, {"inner": ["gain", "mode"]}) == ("inner.gain",)
 
 
 def test_load_file_errors(tmp_path: Path):

@@ -41,7 +41,7 @@ def test_all_shipped_scenarios_load():
     ("text", "key", "expected", "found"),
     [
         ("school: {n_fish: 0}\n", "school.n_fish", "a value in [1, 20000]", "0"),
-        ("school: {n_fishes: 10}\n", "school.n_fishes", "one of the known keys", "'n_fishes'"),
+        ("school: {n_fishes: 10}\n", "school.n_fishes", "unknown key; did you mean 'n_fish'?", ""),
         (
             "vehicle: {dynamics: {tau_surge_s: fast}}\n",
             "vehicle.dynamics.tau_surge_s",
@@ -73,7 +73,7 @@ def test_config_errors_name_file_key_expected_and_found(
     msg = str(exc.value)
     print(f"\n{msg}")
     assert exc.value.source == str(f) and exc.value.key_path == key
-    assert msg.startswith(f"{f}: {key}: expected {expected}")
+    assert msg.startswith(f"{f}: {key}: expected {expected}") or msg == f"{f}: {key}: {expected}"
     assert found in msg
 
 
