@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+import signal
+import socket
+import subprocess
+import sys
 import time
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +22,8 @@ from fishaware.config import ConfigError
 from sim_tests.tune import format_summary, run_sweep
 from sim_tests.tune_config import expand, load_sweep, planner_config, sweep_from_mapping
 from sim_tests.tune_results import pareto_mask, summarise
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # ---------------------------------------------------------------- Pareto (known answers)
 
@@ -129,6 +137,8 @@ def _write(tmp_path: Path, data: object, name: str = "sweep.yaml") -> Path:
         ({"planner": {"standoff_body_lengths": 3.0}, "grid": {"standoff_body_lengths": [3.0]}},
          "planner.standoff_body_lengths", "not also swept", "standoff_body_lengths"),
         ({"planner": {"slowdown_flee_gain": 2.0}}, "planner.slowdown_flee_gain", "[0.0, 1.0]", 2.0),
+        ({"config": "no_such_base.yaml"}, "config", "a readable config YAML file",
+         "no_such_base.yaml (No such file or directory)"),
     ],
 )  # fmt: skip
 def test_sweep_file_errors_name_file_key_expected_found(tmp_path, data, key_path, expected, found):
@@ -153,6 +163,52 @@ def test_cli_reports_config_errors_with_status_2(tmp_path, capsys):
     assert cli_main(["tune", str(bad_yaml)]) == 2
     assert "valid YAML" in capsys.readouterr().err
     assert cli_main(["tune", str(path), "--workers", "-1"]) == 2
+
+
+def test_a_misspelt_planner_field_names_the_closest_one(tmp_path):
+    path = _write(tmp_path, {"grid": {"standof_body_lengths": [3.0]}})
+    with pytest.raises(ConfigError) as err:
+        load_sweep(path)
+    assert str(err.value) == (
+        f"{path}: grid.standof_body_lengths: unknown key; did you mean 'standoff_body_lengths'?"
+    )
+    path = _write(tmp_path, {"planner": {"max_speed_horizontl_m_s": 0.3}})
+    with pytest.raises(ConfigError) as err:
+        load_sweep(path)
+    assert str(err.value).endswith(
+        "planner.max_speed_horizontl_m_s: unknown key; did you mean 'max_speed_horizontal_m_s'?"
+    )
+
+
+def test_base_config_is_what_the_sweep_values_go_over(tmp_path):
+    base = tmp_path / "base.yaml"
+    base.write_text(
+        "planner:\n  max_speed_horizontal_m_s: 0.3\n  hard_min_body_lengths: 1.2\n"
+        "runtime:\n  watchdog:\n    perception_timeout_s: 0.8\n",
+        encoding="utf-8",
+    )
+    data = {"scenarios": ["transit"], "loop": ["closed_loop", "open_loop"],
+            "grid": {"standoff_body_lengths": [3.0, 5.0]}}  # fmt: skip
+    plain = sweep_from_mapping(data, "plain")
+    based = sweep_from_mapping({**data, "config": str(base)}, "based")
+    assert based.base.source == str(base) and plain.base.source == "default config"
+    runs = {(r.loop, r.params): r for r in expand(based).runs}
+    for k in (3.0, 5.0):
+        cfg = runs[("closed_loop", (("standoff_body_lengths", k),))].planner_cfg
+        assert cfg is not None
+        assert (cfg.standoff_body_lengths, cfg.max_speed_horizontal_m_s) == (k, 0.3)
+        assert cfg.hard_min_body_lengths == 1.2  # the base's value, not the dataclass default
+    assert runs[("open_loop", None)].planner_cfg is None
+    assert {r.base.runtime.watchdog.perception_timeout_s for r in runs.values()} == {0.8}
+    # another base is another closed-loop run; the open-loop reference does not use it
+    keys = {(r.loop, r.params): r.key for r in expand(plain).runs}
+    assert all(keys[i] != r.key for i, r in runs.items() if i[0] == "closed_loop")
+    assert keys[("open_loop", None)] == runs[("open_loop", None)].key
+    # a broken base names its own file, key and the closest key
+    base.write_text("runtime:\n  watchdg: {}\n", encoding="utf-8")
+    with pytest.raises(ConfigError) as err:
+        sweep_from_mapping({**data, "config": str(base)}, "based")
+    assert str(err.value) == f"{base}: runtime.watchdg: unknown key; did you mean 'watchdog'?"
 
 
 def test_grid_expansion_keys_and_invalid_combinations():
@@ -335,11 +391,107 @@ def test_dask_local_cluster(tmp_path):
     _check_closed_rows(_results(tmp_path / "d"), {3.0, 5.0})
 
 
-def test_unreachable_scheduler_is_a_config_error(tmp_path):
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_unreachable_scheduler_fails_in_one_sentence_before_any_output(tmp_path, capsys):
     sweep = sweep_from_mapping({**_TINY, "grid": {"standoff_body_lengths": [3.0]}}, "x")
     with pytest.raises(ConfigError, match="reachable Dask scheduler"):
         run_sweep(sweep, tmp_path / "u", scheduler="tcp://127.0.0.1:1", progress=False,
                   scheduler_timeout_s=1.0)  # fmt: skip
+    assert not (tmp_path / "u").exists()
+    url = f"tcp://127.0.0.1:{_closed_port()}"
+    path = _write(tmp_path, {**_TINY, "grid": {"standoff_body_lengths": [3.0]}})
+    out = tmp_path / "out"
+    assert cli_main(["tune", str(path), "--out", str(out), "--scheduler", url]) == 2
+    err = capsys.readouterr().err
+    print(err)
+    assert err == (
+        f"fishaware tune: {url}: --scheduler: expected a reachable Dask scheduler, "
+        "found 'connection refused'\n"
+    )
+    assert not out.exists()  # no folder, no results.csv
+
+
+# ---------------------------------------------------------------- Ctrl-C
+
+
+def _procs_with(marker: str) -> list[int]:
+    """Live processes whose environment holds ``marker`` (a sweep's workers inherit it)."""
+    pids = []
+    for env in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if marker.encode() in env.read_bytes():
+                pids.append(int(env.parent.name))
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+    return pids
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_at_once_keeping_finished_runs_and_resume_skips_them(tmp_path, monkeypatch):
+    # Two open-loop runs on two workers: a 2 s one that finishes at once, and a 600 s one
+    # (about 30 s of wall time) that is still running when Ctrl-C comes.
+    transit = yaml.safe_load((ROOT / "sim_tests/scenarios/transit.yaml").read_text())
+    scenarios = []
+    for name, duration_s in (("short", 2.0), ("long", 600.0)):
+        f = tmp_path / f"{name}.yaml"
+        f.write_text(yaml.safe_dump({**transit, "name": name, "duration_s": duration_s}))
+        scenarios.append(str(f))
+    sweep_file = _write(tmp_path, {"name": "ctrl_c", "scenarios": scenarios, "loop": "open_loop"})
+    out = tmp_path / "sweep"
+    marker = f"FISHAWARE_TUNE_TEST={uuid.uuid4().hex}"
+    env = {**os.environ, "MAVLINK20": "1", "MAVLINK_DIALECT": "ardupilotmega",
+           marker.split("=")[0]: marker.split("=")[1]}  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fishaware.cli", "tune", str(sweep_file), "--out", str(out),
+         "--workers", "2", "--quiet"],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 180.0
+        while not ((out / "results.csv").exists() and len(_results(out)) >= 1):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the short run never finished"
+            time.sleep(0.05)
+        assert len(_procs_with(marker)) >= 3  # tune, its fork server, the workers
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+        stopped_s = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    print(f"exit {proc.returncode} {stopped_s:.2f} s after SIGINT\n{stdout}{stderr}")
+    # Behavioural bound, generous for a loaded machine (about 0.7 s measured; before, Ctrl-C
+    # waited for the long run to finish). The long run needs tens of seconds more.
+    assert stopped_s < 10.0
+    assert proc.returncode == 130 and "interrupted; rerun the same command to resume" in stderr
+    for _ in range(50):  # every worker is gone, none left running the long run
+        if not _procs_with(marker):
+            break
+        time.sleep(0.1)
+    assert _procs_with(marker) == []
+    sweep = load_sweep(sweep_file)
+    keys = {r.scenario_name: r.key for r in expand(sweep).runs}
+    rows = _results(out)
+    assert [r["key"] for r in rows] == [keys["short"]]
+    assert float(rows[0]["duration_s"]) == pytest.approx(2.0, abs=0.1)
+    # resuming runs only what was cut off
+    import sim_tests.tune as tune
+
+    asked: list[str] = []
+
+    def record(spec):
+        asked.append(spec.key)
+        raise RuntimeError("not run in this test")
+
+    monkeypatch.setattr(tune, "execute_run", record)
+    again = run_sweep(sweep, out, workers=0, plots=False, progress=False)
+    assert asked == [keys["long"]] and again.already_done == [keys["short"]]
 
 
 def test_a_failed_run_is_logged_not_recorded_and_retried(tmp_path, monkeypatch):

@@ -8,18 +8,29 @@ as it arrives (``sim_tests.tune_results``), then writes ``summary.csv`` (per par
 scope, Pareto front marked) and the trade-off plots (``sim_tests.tune_plot``).
 
 Each closed-loop run is ``sim_tests.closed_loop.run_closed_loop``: the real runtime flying the
-simulated ArduSub over loopback MAVLink; an ``open_loop`` run is ``sim_tests.runner.run_scenario``
-(the fish-unaware path follower), the cheap reference.
+simulated ArduSub over loopback MAVLink, with the planner, tracker, runtime and perception
+sections of the sweep's base config (``default.yaml`` overlaid with its ``config`` file); an
+``open_loop`` run is ``sim_tests.runner.run_scenario`` (the fish-unaware path follower), the
+cheap reference.
+
+Ctrl-C (or SIGTERM) stops a sweep at once: pending runs are cancelled and the local worker
+processes terminated (they ignore Ctrl-C themselves), every run finished before it stays in
+``results.csv``, and the runs it cut off are run by the next invocation. A Dask scheduler is
+reached before anything is written, so an unreachable one leaves no output behind.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import importlib
 import multiprocessing
 import os
+import signal
+import socket
 import sys
+import threading
 import traceback
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -27,7 +38,9 @@ from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
+from types import FrameType
 from typing import Any
+from urllib.parse import urlsplit
 
 from fishaware.config import ConfigError
 from sim_tests.tune_config import (
@@ -36,11 +49,12 @@ from sim_tests.tune_config import (
     SweepConfig,
     expand,
     load_sweep,
-    planner_config,
 )
 from sim_tests.tune_results import ResultsFile, SummaryRow, run_metrics, summarise, write_summary
 
 _PRELOAD = ["sim_tests.tune", "sim_tests.closed_loop", "sim_tests.runner"]
+#: After Ctrl-C, how long a terminated worker may take to exit before it is killed, s.
+_TERMINATE_GRACE_S = 1.0
 
 
 def _mavlink_env() -> None:
@@ -75,7 +89,18 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
         perception=spec.perception,  # type: ignore[arg-type]
         fish_aware=spec.loop == "closed_loop",
     )
-    cl = run_closed_loop(cfg, spec.seed, spec.duration_s, loop, planner_config(spec.planner))
+    base = spec.base
+    cl = run_closed_loop(
+        cfg,
+        spec.seed,
+        spec.duration_s,
+        loop,
+        spec.planner_cfg,
+        base.tracker,
+        base.runtime,
+        perception_cfg=base.perception,
+        routes=base.routes,
+    )
     return run_metrics(cl.metrics, cl.recorder.t_s, cl.recorder.progress)
 
 
@@ -90,32 +115,122 @@ def _in_process(todo: Sequence[RunSpec]) -> Iterator[Outcome]:
             yield spec, exc
 
 
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C reaches the whole process group; the parent handles it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _local_pool(todo: Sequence[RunSpec], workers: int) -> Iterator[Outcome]:
-    """Runs on ``workers`` local processes (forked from a preloaded forkserver)."""
+    """Runs on ``workers`` local processes (forked from a preloaded forkserver).
+
+    Closed before every run is done (Ctrl-C, or an error in the caller), it cancels the
+    pending runs and terminates the workers instead of waiting for their runs to finish.
+    """
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(_PRELOAD)
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+    futs: dict[Future[dict[str, Any]], RunSpec] = {}
     try:
-        futs: dict[Future[dict[str, Any]], RunSpec] = {ex.submit(execute_run, s): s for s in todo}
+        futs = {ex.submit(execute_run, s): s for s in todo}
         for f in as_completed(futs):
             exc = f.exception()
             yield futs[f], (exc if exc is not None else f.result())
     finally:
-        ex.shutdown(wait=True, cancel_futures=True)
+        if all(f.done() for f in futs):
+            ex.shutdown(wait=True)
+        else:
+            _abort_pool(ex)
 
 
-def _dask(todo: Sequence[RunSpec], scheduler: str, timeout_s: float) -> Iterator[Outcome]:
-    """Runs on a Dask distributed cluster (workers need this project importable)."""
-    dist: Any = importlib.import_module("distributed")  # untyped library
+def _abort_pool(ex: ProcessPoolExecutor) -> None:
+    """Cancel the pool's pending runs and end its worker processes now (a second Ctrl-C waits)."""
+    with _sigint_held(reraise=False):
+        # The executor has no public way to end busy workers before Python 3.14's
+        # terminate_workers(); its processes (pid -> multiprocessing.Process) are in _processes.
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        ex.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.join(_TERMINATE_GRACE_S)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(_TERMINATE_GRACE_S)
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM stops the sweep as Ctrl-C does (main thread only; restored after)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handle(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handle)
     try:
-        client = dist.Client(scheduler, timeout=f"{timeout_s}s")
-    except (OSError, TimeoutError) as exc:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+@contextlib.contextmanager
+def _sigint_held(reraise: bool) -> Iterator[None]:
+    """Hold Ctrl-C back inside the block (main thread only).
+
+    A Ctrl-C that came meanwhile is raised as ``KeyboardInterrupt`` when the block ends
+    (``reraise``) or dropped (inside the stop itself, where a second Ctrl-C has nothing left
+    to do). A handler swap, not ``pthread_sigmask``: the signal may land on any thread.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+
+    def hold(signum: int, frame: FrameType | None) -> None:
+        caught.append(signum)
+
+    old = signal.signal(signal.SIGINT, hold)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if caught and reraise:
+        raise KeyboardInterrupt
+
+
+def _connect_dask(scheduler: str, timeout_s: float) -> Any:
+    """A ``distributed.Client`` for ``scheduler``; one ConfigError sentence if it cannot be had."""
+    try:
+        dist: Any = importlib.import_module("distributed")  # untyped library
+    except ImportError:
+        raise ConfigError(
+            scheduler, "--scheduler", "the 'distributed' package installed", "it missing"
+        ) from None
+    parts = urlsplit(scheduler)
+    if parts.scheme in ("tcp", "tls") and parts.hostname and parts.port:
+        try:  # a refused port answers at once; the Client would retry it for timeout_s
+            socket.create_connection((parts.hostname, parts.port), timeout=timeout_s).close()
+        except OSError as exc:
+            why = exc.strerror or type(exc).__name__
+            raise ConfigError(
+                scheduler, "--scheduler", "a reachable Dask scheduler", why.lower()
+            ) from None
+    try:
+        return dist.Client(scheduler, timeout=f"{timeout_s}s")
+    except (OSError, TimeoutError, ValueError) as exc:
         raise ConfigError(
             scheduler, "--scheduler", "a reachable Dask scheduler", str(exc)
         ) from None
+
+
+def _dask(todo: Sequence[RunSpec], client: Any) -> Iterator[Outcome]:
+    """Runs on a Dask distributed cluster (workers need this project importable)."""
+    dist: Any = importlib.import_module("distributed")
+    futs: dict[str, tuple[Any, RunSpec]] = {}
     try:
         tag = uuid.uuid4().hex[:8]
-        futs = {}
         for s in todo:
             f = client.submit(execute_run, s, key=f"fishaware-tune-{s.key}-{tag}", pure=False)
             futs[f.key] = (f, s)
@@ -128,9 +243,10 @@ def _dask(todo: Sequence[RunSpec], scheduler: str, timeout_s: float) -> Iterator
             else:
                 yield spec, res
     finally:
-        for f, _ in futs.values():
-            f.cancel()
-        client.close()
+        with _sigint_held(reraise=False):
+            for f, _ in futs.values():
+                f.cancel()
+            client.close(timeout=2)
 
 
 @dataclass
@@ -187,16 +303,23 @@ def run_sweep(
 
     _mavlink_env()
     exp: Expansion = expand(sweep, quick)
-    results = ResultsFile(out_dir / "results.csv", sweep.grid_names)
+    path = out_dir / "results.csv"
+    existing = ResultsFile(path, sweep.grid_names) if path.exists() else None
+    done = existing.done if existing is not None else {}
     outcome = SweepOutcome(out_dir, exp.runs, invalid=exp.skipped)
     todo: list[RunSpec] = []
     for spec in {s.key: s for s in exp.runs}.values():
-        if spec.key in results.done:
+        if spec.key in done:
             outcome.already_done.append(spec.key)
         else:
             todo.append(spec)
-    if scheduler is not None:
-        source: Iterator[Outcome] = _dask(todo, scheduler, scheduler_timeout_s)
+    # The scheduler first: one that cannot be reached leaves no folder and no results.csv.
+    client = _connect_dask(scheduler, scheduler_timeout_s) if scheduler and todo else None
+    results = existing if existing is not None else ResultsFile(path, sweep.grid_names)
+    if client is not None:
+        source: Iterator[Outcome] = _dask(todo, client)
+    elif scheduler is not None:
+        source = iter(())
     elif workers == 0 or (workers is None and len(todo) <= 1):
         source = _in_process(todo)
     else:
@@ -210,16 +333,17 @@ def run_sweep(
         disable=not progress,
     )
     try:
-        if todo:
-            for spec, res in source:
+        with _sigterm_as_interrupt():
+            for spec, res in source if todo else ():
                 if isinstance(res, BaseException):
                     _log_failure(out_dir, spec, res)
                     outcome.failed.append((spec.key, f"{type(res).__name__}: {res}"))
                     bar.write(f"run failed: {spec.scenario_name} seed {spec.seed} "
                               f"{_label(spec)}: {type(res).__name__}: {res}")  # fmt: skip
                 else:
-                    results.append(spec, res, datetime.now(UTC).isoformat(timespec="seconds"))
-                    outcome.executed.append(spec.key)
+                    with _sigint_held(reraise=True):  # the row and its count, or neither
+                        results.append(spec, res, datetime.now(UTC).isoformat(timespec="seconds"))
+                        outcome.executed.append(spec.key)
                     if on_result is not None:
                         on_result(spec)
                 bar.set_postfix_str(f"{spec.scenario_name} s{spec.seed} {_label(spec)}")
@@ -227,7 +351,7 @@ def run_sweep(
     except KeyboardInterrupt:
         outcome.interrupted = True
         if hasattr(source, "close"):
-            source.close()
+            source.close()  # cancels pending runs, terminates the workers
     finally:
         bar.close()
     keys = {s.key for s in exp.runs}
@@ -235,7 +359,7 @@ def run_sweep(
     order = list(dict.fromkeys(s.config_id for s in exp.runs))
     outcome.summary = summarise(rows, order, sweep.grid_names)
     write_summary(out_dir / "summary.csv", outcome.summary, sweep.grid_names)
-    if plots and rows:
+    if plots and rows and not outcome.interrupted:  # interrupted: stop now, plot on resume
         _plots(sweep, out_dir, outcome.summary)
     return outcome
 
@@ -342,7 +466,8 @@ def run(args: argparse.Namespace) -> int:
         f"{out / 'results.csv'}, {len(outcome.failed)} failed"
         + (f" (see {out / 'failures.log'})" if outcome.failed else "")
     )
-    print(f"wrote {out}/ (results.csv, summary.csv{'' if args.no_plots else ', tradeoff*.png'})")
+    plotted = not (args.no_plots or outcome.interrupted)
+    print(f"wrote {out}/ (results.csv, summary.csv{', tradeoff*.png' if plotted else ''})")
     if outcome.interrupted:
         print("fishaware tune: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130

@@ -7,6 +7,11 @@ e.g. ``standoff_body_lengths`` for k_BL) to lists of values; the sweep is their 
 product, times every scenario, times every seed. ``expand`` turns a sweep into ``RunSpec`` items,
 each with a ``key`` that identifies the run's inputs exactly, so a resumed sweep can skip what is
 already in the results file.
+
+``config`` names a base config file: it goes through the loader every entry point uses
+(``bridge.settings.load_settings``: ``default.yaml`` overlaid with the file), and its planner,
+tracker, runtime and perception sections are what every closed-loop run starts from; the sweep's
+``planner`` and ``grid`` values are laid over its planner section.
 """
 
 from __future__ import annotations
@@ -20,7 +25,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from fishaware.config import ConfigError, from_mapping, load_yaml, spec, to_mapping
+from control.config import RuntimeConfig
+from estimation.config import TrackerConfig
+from fishaware.config import ConfigError, UnknownKeyError, from_mapping, load_yaml, spec, to_mapping
+from perception.routes import RoutesConfig
+from perception.runner import PerceptionConfig
 from planner.config import PlannerConfig
 from sim_tests.scenario import load_scenario
 
@@ -51,13 +60,60 @@ class _SweepFile:
     )
     quick_duration_s: float = spec(20.0, 0.1, 86400.0, "budget under --quick, s")
     rate: float = spec(
-        10.0, 0.1, 50.0, "closed-loop clock: most sim seconds per wall second (lockstep)"
+        0.0,
+        0.0,
+        1000.0,
+        "closed loop: at most this many sim seconds per wall second (0: as fast as it goes; "
+        "a seeded run is the same either way)",
     )
     perception: Literal["observation_model", "render"] = spec(
         "observation_model", doc="closed-loop perception route"
     )
     grid: Any = spec(None, doc="planner field -> list of values; the sweep is their product")
     planner: Any = spec(None, doc="planner fields held fixed for every closed-loop run")
+    config: str | None = spec(
+        None, doc="base config YAML laid over default.yaml (null: default.yaml alone)"
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class BaseConfig:
+    """The sections of a sweep's base config that a closed-loop run uses (picklable).
+
+    Attributes:
+        source: the base config file, or ``"default config"``.
+        planner: the planner section; the sweep's ``planner`` and ``grid`` values go over it.
+        tracker: ``estimation.tracker``.
+        runtime: ``runtime``.
+        perception: ``perception`` (the ``render`` route only).
+        routes: ``perception_routes`` (the ``render`` route only).
+    """
+
+    source: str
+    planner: PlannerConfig
+    tracker: TrackerConfig
+    runtime: RuntimeConfig
+    perception: PerceptionConfig
+    routes: RoutesConfig
+
+
+def load_base(path: str | None) -> BaseConfig:
+    """The base of a sweep: ``default.yaml`` overlaid with ``path`` (``bridge.settings``).
+
+    Raises:
+        ConfigError: naming the base file (or default.yaml), the key path, expected and found.
+    """
+    from bridge.settings import load_settings  # the loader of run, sim and ros launch
+
+    s = load_settings(path)
+    return BaseConfig(
+        source="default config" if path is None else path,
+        planner=s.planner,
+        tracker=s.estimation.tracker,
+        runtime=s.runtime,
+        perception=s.perception,
+        routes=s.perception_routes,
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +132,7 @@ class SweepConfig:
         grid: ``((planner_field, (value, ...)), ...)`` in file order.
         planner: fixed planner overrides ``((field, value), ...)``.
         source: the file it came from.
+        base: the base config's sections (``config``; default.yaml when not given).
     """
 
     name: str
@@ -89,6 +146,7 @@ class SweepConfig:
     grid: tuple[tuple[str, tuple[Any, ...]], ...]
     planner: tuple[tuple[str, Any], ...]
     source: str
+    base: BaseConfig
 
     @property
     def grid_names(self) -> tuple[str, ...]:
@@ -114,6 +172,9 @@ class RunSpec:
         perception: closed-loop perception route.
         planner: planner overrides ``((field, value), ...)``, fixed then grid (open loop: empty).
         params: effective value of each swept field ``((field, value), ...)``; None for open loop.
+        planner_cfg: the effective planner settings (base config with the overrides; None for
+            open loop).
+        base: the sweep's base config (tracker, runtime and perception of a closed-loop run).
     """
 
     key: str
@@ -127,6 +188,8 @@ class RunSpec:
     perception: str
     planner: tuple[tuple[str, Any], ...]
     params: tuple[tuple[str, Any], ...] | None
+    planner_cfg: PlannerConfig | None
+    base: BaseConfig
 
 
 def _digest(obj: Any) -> str:
@@ -138,9 +201,9 @@ def _planner_value(name: str, value: Any, source: str, path: str) -> Any:
     """``value`` converted and range-checked as ``PlannerConfig.<name>``; errors name ``path``."""
     try:
         cfg = from_mapping(PlannerConfig, {name: value}, source)
+    except UnknownKeyError as exc:
+        raise UnknownKeyError(source, path, name, exc.known) from None
     except ConfigError as exc:
-        if exc.expected.startswith("one of the known keys"):
-            raise ConfigError(source, path, exc.expected, name) from None
         raise ConfigError(source, path, exc.expected, exc.found) from None
     return getattr(cfg, name)
 
@@ -172,8 +235,7 @@ def sweep_from_mapping(data: Any, source: str = "<sweep>") -> SweepConfig:
         for name, values in f.grid.items():
             path = f"grid.{name}"
             if name not in _PLANNER_FIELDS:
-                known = ", ".join(sorted(_PLANNER_FIELDS))
-                raise ConfigError(source, path, f"one of the known keys {known}", name)
+                raise UnknownKeyError(source, path, name, _PLANNER_FIELDS)
             if not isinstance(values, list) or not values:
                 raise ConfigError(source, path, "a non-empty list of values", values)
             conv = tuple(
@@ -199,6 +261,13 @@ def sweep_from_mapping(data: Any, source: str = "<sweep>") -> SweepConfig:
             raise ConfigError(
                 source, f"scenarios[{i}]", f"a loadable scenario ({exc})", sc
             ) from None
+    try:
+        base = load_base(f.config)
+    except ConfigError as exc:
+        if exc.source == f.config and exc.expected == "a readable YAML file":
+            found = f"{f.config} ({exc.found})"  # a missing file: name where it was given
+            raise ConfigError(source, "config", "a readable config YAML file", found) from None
+        raise
     return SweepConfig(
         name=f.name,
         scenarios=f.scenarios,
@@ -211,6 +280,7 @@ def sweep_from_mapping(data: Any, source: str = "<sweep>") -> SweepConfig:
         grid=tuple(grid),
         planner=tuple(fixed),
         source=source,
+        base=base,
     )
 
 
@@ -219,13 +289,26 @@ def load_sweep(path: str | Path) -> SweepConfig:
     return sweep_from_mapping(load_yaml(path), str(path))
 
 
-def planner_config(overrides: Sequence[tuple[str, Any]]) -> PlannerConfig:
-    """The default ``PlannerConfig`` with ``overrides`` applied.
+def planner_config(
+    overrides: Sequence[tuple[str, Any]], base: PlannerConfig | None = None
+) -> PlannerConfig:
+    """``base`` (default: ``PlannerConfig()``) with ``overrides`` applied.
 
     Raises:
         ValueError: the combination breaks a cross-field rule (hard minimum above k_BL).
     """
-    return dataclasses.replace(PlannerConfig(), **dict(overrides))
+    return dataclasses.replace(base or PlannerConfig(), **dict(overrides))
+
+
+def _base_ident(sweep: SweepConfig, loop: str) -> dict[str, Any]:
+    """The base config's sections that decide a run's result, for its key (none: open loop)."""
+    if loop == "open_loop":
+        return {}
+    out = {"tracker": to_mapping(sweep.base.tracker), "runtime": to_mapping(sweep.base.runtime)}
+    if sweep.perception == "render":
+        out["perception_section"] = to_mapping(sweep.base.perception)
+        out["routes"] = to_mapping(sweep.base.routes)
+    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -260,10 +343,10 @@ def expand(sweep: SweepConfig, quick: bool = False) -> Expansion:
     valid: list[tuple[tuple[tuple[str, Any], ...], PlannerConfig]] = []
     for point in points:
         try:
-            valid.append((point, planner_config(sweep.planner + point)))
+            valid.append((point, planner_config(sweep.planner + point, sweep.base.planner)))
         except ValueError as exc:
             skipped.append((point, str(exc)))
-    fixed_cfg = planner_config(sweep.planner)
+    fixed_cfg = planner_config(sweep.planner, sweep.base.planner)
 
     def budget(scn_duration_s: float) -> float:
         d = scn_duration_s if sweep.duration_s is None else sweep.duration_s
@@ -284,6 +367,7 @@ def expand(sweep: SweepConfig, quick: bool = False) -> Expansion:
                 "planner": None if pcfg is None else to_mapping(pcfg),
                 "duration": sweep.duration_s,
                 "quick": sweep.quick_duration_s if quick else None,
+                **_base_ident(sweep, loop),
             }
             config_id = _digest(settings)
             params = None
@@ -300,6 +384,7 @@ def expand(sweep: SweepConfig, quick: bool = False) -> Expansion:
                         "duration_s": d,
                         "perception": settings["perception"],
                         "planner": settings["planner"],
+                        **_base_ident(sweep, loop),
                     }
                     runs.append(
                         RunSpec(
@@ -314,6 +399,8 @@ def expand(sweep: SweepConfig, quick: bool = False) -> Expansion:
                             perception=sweep.perception,
                             planner=tuple(overrides),
                             params=params,
+                            planner_cfg=pcfg,
+                            base=sweep.base,
                         )
                     )
     if not runs:

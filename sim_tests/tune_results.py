@@ -27,7 +27,7 @@ import numpy as np
 
 from fishaware.config import ConfigError
 from planner.config import PlannerConfig
-from sim_tests.tune_config import RunSpec, planner_config
+from sim_tests.tune_config import RunSpec
 
 IDENT_COLUMNS = ("key", "config_id", "loop", "scenario", "seed", "budget_s")
 METRIC_COLUMNS = (
@@ -183,7 +183,7 @@ class ResultsFile:
 
     def append(self, spec: RunSpec, metrics: dict[str, Any], finished_at: str) -> None:
         """Append one finished run as one line (one write, locked, synced)."""
-        pcfg = None if spec.loop == "open_loop" else planner_config(spec.planner)
+        pcfg = spec.planner_cfg
         values: dict[str, Any] = {
             "key": spec.key,
             "config_id": spec.config_id,
