@@ -52,11 +52,16 @@ def test_mavproxy_sees_heartbeat_changes_mode_and_arms():
         assert sim_out.wait("simulated ArduSub on", 30.0) is not None
         mp = subprocess.Popen(
             [str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}", "--no-state",
-             "--default-modules=mode,arm"],
+             "--default-modules=mode,arm,param,fence"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         )  # fmt: skip
         out = _Lines(mp)
         t_hb = out.wait("Detected vehicle 1:1", 30.0)
+        # MAVProxy without a joystick sends no MANUAL_CONTROL: as on a real ArduSub, an armed
+        # vehicle would disarm FS_PILOT_TIMEOUT after boot, so its operator turns that off
+        assert out.wait("Received 15 parameters", 20.0) is not None, out.text[-1500:]
+        mp.stdin.write("param set FS_PILOT_INPUT 0\n")
+        mp.stdin.flush()
         for line, answer in (
             ("mode ALT_HOLD", "DO_SET_MODE: ACCEPTED"),
             ("arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED"),
@@ -64,8 +69,11 @@ def test_mavproxy_sees_heartbeat_changes_mode_and_arms():
             mp.stdin.write(line + "\n")
             mp.stdin.flush()
             assert out.wait(answer, 10.0) is not None, out.text[-1500:]
-        assert out.wait("ARMED", 5.0) is not None
+        assert out.wait("ARMED", 5.0) is not None, out.text[-1500:] + sim_out.text[-1500:]
         t_sim = sim_out.wait("mode ALT_HOLD  armed True", 5.0)
+        time.sleep(3.5)  # > FS_PILOT_TIMEOUT: still armed, no failsafe
+        status = [ln for ln in sim_out.text.splitlines() if ln.startswith("t=")][-1]
+        assert "armed True" in status and "failsafe" not in status, sim_out.text[-800:]
     finally:
         if mp is not None:
             mp.stdin.close()  # EOF: MAVProxy exits
@@ -78,4 +86,6 @@ def test_mavproxy_sees_heartbeat_changes_mode_and_arms():
     print(out.text[-1500:])
     print(sim_out.text[-800:])
     print(f"MAVProxy detected the vehicle {t_hb} s after starting")
+    # MAVProxy's fence module reads a cleared SYS_STATUS GEOFENCE health bit as a breach
+    assert "fence breach" not in out.text
     assert t_hb is not None and t_sim is not None

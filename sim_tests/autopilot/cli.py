@@ -16,6 +16,7 @@ import numpy as np
 
 from fishaware.config import ConfigError
 from sim_tests.autopilot.config import SimAutopilotConfig
+from sim_tests.autopilot.failsafe import Fault
 from sim_tests.autopilot.server import read_signing_key, start_sim_autopilot
 
 if TYPE_CHECKING:
@@ -23,6 +24,7 @@ if TYPE_CHECKING:
 
 BARE_START_M = (0.0, 0.0, 5.0)
 """Where the vehicle starts without a scenario (north, east, down), m."""
+_FAILSAFES = (("failsafe_pilot", "pilot input"), ("failsafe_gcs", "GCS heartbeat"))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--url",
         default="udpin:127.0.0.1:14550",
-        help="udpin:/udpout:/tcpin:/tcp: URL to serve (port 0 = any free)",
+        help="udpin:/udpout:/tcpin:/tcp: URL to serve (port 0 = any free; default: %(default)s)",
     )
     parser.add_argument(
         "--scenario",
@@ -59,6 +61,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="ArduSub release whose parameter names to use",
     )
     parser.add_argument("--signing-key", help="MAVLink 2 signing key file")
+    parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        choices=[f.value for f in Fault],
+        help="start with this hardware fault (repeatable): its ArduSub failsafe is raised, "
+        "as a preflight should report",
+    )
     parser.add_argument("--duration-s", type=float, default=0.0, help="stop after (0 = never)")
     parser.add_argument("--status-period-s", type=float, default=5.0, help="status line period")
 
@@ -98,9 +108,12 @@ def run(args: argparse.Namespace) -> int:
         udp_latest_only=args.udp_latest_only,
         world=world,
     )
+    for fault in args.fault:
+        server.set_fault(fault)
     print(
         f"simulated ArduSub on {server.url} (GCS connects to {server.client_url}); {what}; "
-        f"position estimate: {'yes' if args.position else 'no'}",
+        f"position estimate: {'yes' if args.position else 'no'}"
+        + (f"; faults: {', '.join(args.fault)}" if args.fault else ""),
         flush=True,
     )
     t0 = time.monotonic()
@@ -126,6 +139,9 @@ def _status_line(s: dict[str, Any], t_s: float) -> str:
         f"NED ({p[0]:+.2f}, {p[1]:+.2f}, {p[2]:+.2f}) m "
         f"yaw {math.degrees(float(s['yaw_rad'])):+.0f} deg"
     )
+    raised = [name for key, name in _FAILSAFES if s.get(key)] + list(s.get("faults", []))
+    if raised:
+        line += f" failsafe: {', '.join(raised)}"
     if s.get("world_t_s") is not None:
         c = np.asarray(s["current_m_s"])
         line += (

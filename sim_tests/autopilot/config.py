@@ -30,6 +30,11 @@ class SimAutopilotConfig:
     fs_gcs_timeout_s: float = spec(5.0, 0.1, 120.0, "FS_GCS_TIMEOUT: GCS heartbeat timeout, s")
     fs_pilot_input: int = spec(2, 0, 2, "FS_PILOT_INPUT: 0 off, 1 warn, 2 disarm")
     fs_pilot_timeout_s: float = spec(3.0, 0.1, 3.0, "FS_PILOT_TIMEOUT: pilot input timeout, s")
+    fs_leak_enable: int = spec(1, 0, 2, "FS_LEAK_ENABLE: 0 off, 1 warn only, 2 SURFACE")
+    fs_ekf_action: int = spec(1, 0, 2, "FS_EKF_ACTION: 0 off, 1 warn only, 2 disarm")
+    batt_fs_low_act: int = spec(
+        0, 0, 3, "BATT_FS_LOW_ACT: 0 none, 1 warn, 2 disarm, 3 SURFACE (battery failsafe)"
+    )
     rc_override_time_s: float = spec(
         3.0, 0.0, 120.0, "RC_OVERRIDE_TIME: how long the last MANUAL_CONTROL is held, s"
     )
@@ -47,6 +52,9 @@ class SimAutopilotConfig:
     origin_lat_deg: float = spec(63.44, -90.0, 90.0, "EKF origin latitude, deg")
     origin_lon_deg: float = spec(10.40, -180.0, 180.0, "EKF origin longitude, deg")
     battery_v: float = spec(15.8, 0.0, 60.0, "reported battery voltage, V")
+    battery_low_v: float = spec(
+        13.5, 0.0, 60.0, "battery voltage reported while the battery fault is on, V"
+    )
 
     def __post_init__(self) -> None:
         if self.sysid == self.gcs_sysid:

@@ -18,18 +18,18 @@ import numpy as np
 from pymavlink import mavutil
 
 from fishaware.frames import FloatArray
-from sim_tests.autopilot import control
+from sim_tests.autopilot import control, failsafe
 from sim_tests.autopilot.config import SimAutopilotConfig
+from sim_tests.autopilot.failsafe import FailsafeState, Fault
 from sim_tests.autopilot.modes import PILOT_MODES, REQUIRES_POSITION, SUPPORTED, SubMode
 from sim_tests.autopilot.params import ParamStore
+from sim_tests.autopilot.received import CommandLog, ReceivedCommand
 from sim_tests.autopilot.setpoint import GuidedTarget, parse_setpoint
 from sim_tests.autopilot.telemetry import TelemetryScheduler
 from sim_tests.vehicle import SimVehicle
 
 mav = mavutil.mavlink
 
-FS_GCS_WARN, FS_GCS_DISARM, FS_GCS_HOLD, FS_GCS_SURFACE = 1, 2, 3, 4
-FS_PILOT_DISARM = 2
 ARM_FORCE_MAGIC = 21196
 
 
@@ -62,13 +62,15 @@ class SimAutopilot:
         self.now_s = boot_s
         self.mode = SubMode.MANUAL
         self.armed = False
-        self.armed_since_s = -math.inf
         self.sticks = control.NEUTRAL_STICKS
         self.sticks_stamp_s = -math.inf
-        self.last_pilot_input_s = -math.inf
+        self.sticks_ever = False
+        # ArduSub's last_pilot_input_ms starts at 0 (boot): nobody has sent sticks yet, so the
+        # pilot-input failsafe is raised FS_PILOT_TIMEOUT after boot, armed or not.
+        self.last_pilot_input_s = boot_s
         self.gcs_last_seen_s: float | None = None
-        self.failsafe_gcs = False
-        self.failsafe_pilot = False
+        self.failsafe = FailsafeState()
+        self.commands = CommandLog()
         self.guided: GuidedTarget | None = None
         self.guided_stamp_s = -math.inf
         self.yaw_mode: tuple[str, float] = ("hold", vehicle.yaw_rad)
@@ -101,8 +103,7 @@ class SimAutopilot:
         """
         self.now_s = now_s
         self._service_io()
-        self._failsafe_gcs_check()
-        self._failsafe_pilot_check()
+        failsafe.check_all(self)
         body, rate = self.demand()
         self._last_cmd = (body, rate)
         self.vehicle.step(dt_s, body, rate, current_m_s)
@@ -130,6 +131,7 @@ class SimAutopilot:
         src = msg.get_srcSystem()
         if src == self.params.get(self.params.names["sysid"]):
             return  # our own echo (or an impostor using our id)
+        self.commands.record(msg, self.now_s)
         if self.params.enforce_gcs_sysid and src != self.params.gcs_sysid:
             self.counters["ignored_sysid"] += 1
             return
@@ -215,62 +217,85 @@ class SimAutopilot:
         return control.world_to_body(world, v.yaw_rad), rate
 
     # ---------------------------------------------------------------------------- failsafes
-    def _failsafe_gcs_check(self) -> None:
-        action = int(self.params.get("FS_GCS_ENABLE"))
-        if action == 0 or self.gcs_last_seen_s is None:
-            return
-        if self.now_s - self.gcs_last_seen_s < self.params.get("FS_GCS_TIMEOUT"):
-            self.failsafe_gcs = False
-            return
-        if self.failsafe_gcs or not self.armed:
-            return
-        self.failsafe_gcs = True
-        self._event(f"MYGCS: {self.params.gcs_sysid}, heartbeat lost")
-        if action == FS_GCS_DISARM:
-            self._disarm("GCS failsafe")
-        elif action == FS_GCS_HOLD:
-            self._set_mode(SubMode.ALT_HOLD)
-        elif action == FS_GCS_SURFACE:
-            self._set_mode(SubMode.SURFACE)
+    @property
+    def failsafe_gcs(self) -> bool:
+        """The GCS-heartbeat failsafe is raised."""
+        return self.failsafe.gcs
 
-    def _failsafe_pilot_check(self) -> None:
-        if int(self.params.get("FS_PILOT_INPUT")) == 0:
-            self.failsafe_pilot = False
-            return
-        since = max(self.last_pilot_input_s, self.armed_since_s)
-        if self.now_s < since + self.params.get("FS_PILOT_TIMEOUT"):
-            self.failsafe_pilot = False
-            return
-        if self.failsafe_pilot:
-            return
-        self.failsafe_pilot = True
-        self.sticks = control.NEUTRAL_STICKS
-        if self.armed:
-            self._event("Lost manual control")
-            if int(self.params.get("FS_PILOT_INPUT")) == FS_PILOT_DISARM:
-                self._disarm("pilot input failsafe")
+    @property
+    def failsafe_pilot(self) -> bool:
+        """The pilot-input failsafe is raised (no MANUAL_CONTROL for FS_PILOT_TIMEOUT)."""
+        return self.failsafe.pilot_input
+
+    def set_fault(self, fault: Fault | str, active: bool = True) -> None:
+        """Switch a hardware fault on (or off) now; the failsafe checks react from the next step.
+
+        Raises:
+            ValueError: for a name that is not a ``Fault`` value.
+        """
+        f = _fault(fault)
+        if active:
+            self.failsafe.faults.setdefault(f, self.now_s)
+        else:
+            self.failsafe.faults.pop(f, None)
+
+    def battery_v(self) -> float:
+        """The battery voltage reported in SYS_STATUS (low while the battery fault is on), V."""
+        low = Fault.BATTERY in self.failsafe.faults
+        return self.cfg.battery_low_v if low else self.cfg.battery_v
+
+    def reboot(self, now_s: float) -> None:
+        """Restart the autopilot at ``now_s``: disarmed, MANUAL, failsafes and streams reset.
+
+        Injected faults stay (the hardware is still broken); the vehicle keeps its pose.
+        """
+        faults = dict.fromkeys(self.failsafe.faults, now_s)
+        self.boot_s = self.now_s = now_s
+        self.mode = SubMode.MANUAL
+        self.armed = False
+        self.guided = None
+        self.sticks, self.sticks_stamp_s = control.NEUTRAL_STICKS, -math.inf
+        self.sticks_ever = False
+        self.last_pilot_input_s = now_s
+        self.gcs_last_seen_s = None
+        self.failsafe = FailsafeState(faults=faults)
+        self.telemetry = TelemetryScheduler(self.cfg.telemetry_default_hz)
+        self.events.append((now_s, "reboot"))
+
+    def received(
+        self,
+        kind: str | tuple[str, ...] | None = None,
+        since_s: float = -math.inf,
+        until_s: float = math.inf,
+        src_system: int | None = None,
+        src_component: int | None = None,
+    ) -> list[ReceivedCommand]:
+        """Command-bearing messages that reached this autopilot (``CommandLog.received``)."""
+        return self.commands.received(kind, since_s, until_s, src_system, src_component)
 
     # ---------------------------------------------------------------------- state changes
-    def _event(self, text: str) -> None:
+    def event(self, text: str, severity: int = mav.MAV_SEVERITY_INFO) -> None:
+        """Log ``text`` at the current time and send it as a STATUSTEXT of ``severity``."""
         self.events.append((self.now_s, text))
-        self.telemetry.queue_text(text)
+        self.telemetry.queue_text(text, severity)
 
     def _arm(self) -> None:
         if not self.armed:
             self.armed = True
-            self.armed_since_s = self.now_s
             self.depth_target_m = float(self.vehicle.position_m[2])
             self.hold_xy_m = self.vehicle.position_m.copy()
             self.yaw_mode = ("hold", self.vehicle.yaw_rad)
-            self._event("Arming motors")
+            self.event("Arming motors")
 
-    def _disarm(self, why: str) -> None:
+    def disarm(self, why: str) -> None:
+        """Disarm (nothing when disarmed already), saying ``why`` in the STATUSTEXT."""
         if self.armed:
             self.armed = False
             self.guided = None
-            self._event(f"Disarming motors ({why})")
+            self.event(f"Disarming motors ({why})")
 
-    def _set_mode(self, mode: SubMode) -> bool:
+    def set_mode(self, mode: SubMode) -> bool:
+        """Switch mode as ArduSub's set_mode; False for unsupported or position-less modes."""
         if mode not in SUPPORTED:
             return False
         if mode in REQUIRES_POSITION and not self.position_estimate:
@@ -280,7 +305,7 @@ class SimAutopilot:
         self.hold_xy_m = self.vehicle.position_m.copy()
         self.guided = None
         self.yaw_mode = ("hold", self.vehicle.yaw_rad)
-        self._event(f"Mode {mode.name}")
+        self.event(f"Mode {mode.name}")
         return True
 
     # --------------------------------------------------------------------------- messages
@@ -310,7 +335,11 @@ class SimAutopilot:
             return
         self.sticks = (int(msg.x), int(msg.y), int(msg.z), int(msg.r))
         self.sticks_stamp_s = self.now_s
+        self.sticks_ever = True
         self.last_pilot_input_s = self.now_s
+        # ArduSub: "a RC override message is considered to be a 'heartbeat' from the ground
+        # station for failsafe purposes" (sysid_mygcs_seen)
+        self.gcs_last_seen_s = self.now_s
 
     def _on_set_mode_msg(self, msg: Any) -> None:
         if not self._for_us(msg.target_system):
@@ -325,7 +354,7 @@ class SimAutopilot:
             mode = SubMode(int(number))
         except (ValueError, OverflowError):
             return False
-        return self._set_mode(mode)
+        return self.set_mode(mode)
 
     def _on_command_long(self, msg: Any) -> None:
         if not self._for_us(msg.target_system):
@@ -341,7 +370,7 @@ class SimAutopilot:
                 self._arm()
                 result = mav.MAV_RESULT_ACCEPTED
             elif p[0] == 0.0:
-                self._disarm("GCS command")
+                self.disarm("GCS command")
                 result = mav.MAV_RESULT_ACCEPTED
         elif cmd == mav.MAV_CMD_DO_SET_MODE:
             custom = int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -428,3 +457,13 @@ class SimAutopilot:
         if self._for_us(msg.target_system):
             rate = float(msg.req_message_rate) if msg.start_stop else 0.0
             self.telemetry.set_stream(int(msg.req_stream_id), rate)
+
+
+def _fault(fault: Fault | str) -> Fault:
+    if isinstance(fault, Fault):
+        return fault
+    try:
+        return Fault(fault)
+    except ValueError:
+        names = ", ".join(f.value for f in Fault)
+        raise ValueError(f"set_fault: fault expected one of {names}, found {fault!r}") from None

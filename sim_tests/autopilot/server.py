@@ -23,6 +23,8 @@ from pymavlink import mavutil
 from fishaware.frames import FloatArray
 from sim_tests.autopilot.config import SimAutopilotConfig
 from sim_tests.autopilot.endpoint import SimAutopilot
+from sim_tests.autopilot.failsafe import Fault
+from sim_tests.autopilot.received import ReceivedCommand
 from sim_tests.vehicle import SimVehicle, VehicleDynamicsConfig
 
 if TYPE_CHECKING:
@@ -223,6 +225,8 @@ class AutopilotServer:
                 "armed": ap.armed,
                 "failsafe_gcs": ap.failsafe_gcs,
                 "failsafe_pilot": ap.failsafe_pilot,
+                "failsafe_critical": ap.failsafe.critical,
+                "faults": sorted(f.value for f in ap.failsafe.faults),
                 "counters": dict(ap.counters),
                 "events": list(ap.events),
                 "now_s": ap.now_s,
@@ -230,6 +234,23 @@ class AutopilotServer:
                 "nearest_fish_m": None if self.world is None else _nearest_fish_m(self.world),
                 "current_m_s": ap.vehicle.current_m_s.copy(),
             }
+
+    def set_fault(self, fault: Fault | str, active: bool = True) -> None:
+        """``SimAutopilot.set_fault`` under the step lock."""
+        with self.lock:
+            self.autopilot.set_fault(fault, active)
+
+    def received(
+        self,
+        kind: str | tuple[str, ...] | None = None,
+        since_s: float = -math.inf,
+        until_s: float = math.inf,
+        src_system: int | None = None,
+        src_component: int | None = None,
+    ) -> list[ReceivedCommand]:
+        """``SimAutopilot.received`` under the step lock (stamps: the server's monotonic clock)."""
+        with self.lock:
+            return self.autopilot.received(kind, since_s, until_s, src_system, src_component)
 
     def stop(self) -> None:
         """Stop the thread and close the socket."""

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 from pymavlink import mavutil
 
 from bridge.mavlink import convert
+from sim_tests.autopilot.modes import SubMode
 
 if TYPE_CHECKING:
     from sim_tests.autopilot.endpoint import SimAutopilot
@@ -26,9 +27,55 @@ _STREAM_GROUPS = {
     mav.MAV_DATA_STREAM_EXTRA1: (ATTITUDE,),
     mav.MAV_DATA_STREAM_EXTRA2: (VFR_HUD,),
 }
-_SENSORS = (
-    0x1 | 0x2 | 0x4 | 0x8 | 0x8000 | 0x200000 | 0x2000000
-)  # gyro accel mag baro motors ahrs batt
+_S = mav  # MAV_SYS_STATUS_* bits
+_ALWAYS = (
+    _S.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | _S.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | _S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | _S.MAV_SYS_STATUS_PREARM_CHECK
+    | _S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | _S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | _S.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+)
+"""Present, enabled and healthy on a working ArduSub (GCS.cpp, GCS_Sub.cpp)."""
+_DEPTH = _S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+_AHRS = _S.MAV_SYS_STATUS_AHRS
+_BATTERY = _S.MAV_SYS_STATUS_SENSOR_BATTERY
+_RC = _S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+_HOLD = _S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | _S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+_GEOFENCE = _S.MAV_SYS_STATUS_GEOFENCE
+_HOLD_MODES = frozenset({SubMode.ALT_HOLD, SubMode.GUIDED, SubMode.SURFACE, SubMode.POSHOLD})
+"""Modes in which GCS_Sub enables (and reports healthy) depth and position control."""
+
+
+def sensor_bits(ap: SimAutopilot) -> tuple[int, int, int]:
+    """SYS_STATUS (present, enabled, health) as ArduSub sets them for the autopilot's state.
+
+    The depth sensor (ABSOLUTE_PRESSURE), EKF (AHRS) and battery lose their health bit under
+    the matching fault; RC_RECEIVER appears once MANUAL_CONTROL was seen (overrides count as RC
+    input) and stays healthy (the pilot-input failsafe is not an RC failsafe); GEOFENCE is
+    neither present nor enabled (no fence) but healthy, as AC_Fence reports "not failed": a
+    cleared health bit reads as a breach in MAVProxy.
+    """
+    fs = ap.failsafe
+    present = _ALWAYS | _DEPTH | _AHRS | _BATTERY | _HOLD
+    enabled = _ALWAYS | _DEPTH | _AHRS | _BATTERY
+    health = _ALWAYS | _GEOFENCE
+    if ap.mode in _HOLD_MODES:
+        enabled |= _HOLD
+        health |= _HOLD
+    if ap.sticks_ever:
+        present |= _RC
+        enabled |= _RC
+        health |= _RC
+    if not fs.depth_sensor:
+        health |= _DEPTH
+    if not fs.ekf:
+        health |= _AHRS
+    if not fs.battery:
+        health |= _BATTERY
+    return present, enabled, health
 
 
 class TelemetryScheduler:
@@ -40,7 +87,7 @@ class TelemetryScheduler:
         for m in STREAMED:
             self.interval_s[m] = 1.0 / default_hz if default_hz > 0 else None
         self.next_due_s: dict[int, float] = {}
-        self.texts: deque[str] = deque(maxlen=20)
+        self.texts: deque[tuple[int, str]] = deque(maxlen=20)
 
     def set_interval(self, msg_id: int, interval_us: float) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL: -1 off, 0 default, >0 us. False if not streamable."""
@@ -66,9 +113,9 @@ class TelemetryScheduler:
             self.interval_s[m] = 1.0 / rate_hz if rate_hz > 0 else None
             self.next_due_s.pop(m, None)
 
-    def queue_text(self, text: str) -> None:
-        """A STATUSTEXT to send with the next telemetry."""
-        self.texts.append(text)
+    def queue_text(self, text: str, severity: int = mav.MAV_SEVERITY_INFO) -> None:
+        """A STATUSTEXT (MAV_SEVERITY ``severity``) to send with the next telemetry."""
+        self.texts.append((severity, text))
 
     def send_due(self, ap: SimAutopilot, now_s: float) -> None:
         """Send every message whose interval has elapsed, then queued STATUSTEXTs."""
@@ -84,8 +131,8 @@ class TelemetryScheduler:
             if msg is not None:
                 ap._send(msg)
         while self.texts:
-            text = self.texts.popleft()
-            ap._send(mav.MAVLink_statustext_message(mav.MAV_SEVERITY_INFO, text.encode()[:50]))
+            severity, text = self.texts.popleft()
+            ap._send(mav.MAVLink_statustext_message(severity, text.encode()[:50]))
 
     def build(self, ap: SimAutopilot, msg_id: int, now_s: float) -> Any:
         """The message ``msg_id`` describing the autopilot now, or None if it has none."""
@@ -95,7 +142,7 @@ class TelemetryScheduler:
         vel = v.world_velocity_m_s
         if msg_id == HEARTBEAT:
             base = 81 | (mav.MAV_MODE_FLAG_SAFETY_ARMED if ap.armed else 0)
-            if ap.failsafe_gcs or (ap.failsafe_pilot and ap.armed):
+            if ap.failsafe.critical:  # GCS_MAVLINK_Sub::vehicle_system_status
                 status = mav.MAV_STATE_CRITICAL
             else:
                 status = mav.MAV_STATE_ACTIVE if ap.armed else mav.MAV_STATE_STANDBY
@@ -108,12 +155,13 @@ class TelemetryScheduler:
                 3,
             )
         if msg_id == SYS_STATUS:
+            present, enabled, health = sensor_bits(ap)
             return mav.MAVLink_sys_status_message(
-                _SENSORS,
-                _SENSORS,
-                _SENSORS,
+                present,
+                enabled,
+                health,
                 250,
-                convert.volts_to_mv(ap.cfg.battery_v),
+                convert.volts_to_mv(ap.battery_v()),
                 150,
                 90,
                 0,
