@@ -13,6 +13,7 @@ from bridge.mavlink.ardusub import ArduSubLink
 from bridge.mavlink.config import MavlinkConfig
 from bridge.mavlink.link import CommandPath, LinkError
 from bridge.mavlink.motion import step_response
+from bridge.mavlink.preflight import readiness
 from bridge.mavlink.preflight import run as preflight
 from fishaware.frames import Frame
 from fishaware.types import VelocityCommand
@@ -367,12 +368,12 @@ def test_signing(pair, tmp_path):
         srv.stop()
 
 
-def _preflight(url, motion, tmp_path, timeout_s=3.0):
+def _preflight(url, motion, tmp_path, timeout_s=3.0, window_s=0.6):
     ns = argparse.Namespace(
         url=url,
         motion_test=motion,
         timeout_s=timeout_s,
-        rate_window_s=0.6,
+        rate_window_s=window_s,
         speed_m_s=0.2,
         duration_s=2.0,
         config=None,
@@ -420,6 +421,78 @@ def test_send_neutral_sticks_on_request(pair):
     assert link.send_neutral_sticks()
     assert wait_for(lambda: ap.sticks == (0, 0, 500, 0), 1.0) is not None
     assert ap.last_pilot_input_s >= t_before
+
+
+def _wait_pilot_failsafe(srv, timeout_s=5.0):
+    """A fresh sim autopilot raises its pilot-input failsafe FS_PILOT_TIMEOUT after boot."""
+    assert wait_for(lambda: srv.snapshot()["failsafe_pilot"], timeout_s) is not None
+
+
+def test_preflight_on_a_fresh_boot_clears_pilot_input_with_neutral_sticks(tmp_path):
+    # ArduSub without an RC receiver, nobody has sent sticks: CRITICAL at connect
+    srv = start_sim_autopilot(True)
+    try:
+        _wait_pilot_failsafe(srv)
+        t0 = srv.snapshot()["now_s"]
+        rc, out = _preflight(srv.client_url, False, tmp_path, window_s=1.2)  # > 1 heartbeat
+        sticks = srv.received("MANUAL_CONTROL", since_s=t0, src_system=255)
+        print(f"neutral sticks the preflight sent: {len(sticks)}")
+        assert rc == 0 and "READY" in out
+        assert "system_status: 5 (CRITICAL)" in out
+        assert "[ok] pilot-input failsafe cleared by neutral sticks: the vehicle has no RC " \
+            "receiver; the controller keeps feeding sticks while engaged" in out  # fmt: skip
+        assert 8 <= len(sticks) <= 32 and {s.sticks for s in sticks} == {(0, 0, 500, 0)}
+        assert not srv.snapshot()["armed"]
+    finally:
+        srv.stop()
+
+
+def test_preflight_then_engage_keeps_a_stickless_vehicle_armed(pair):
+    srv, link = pair(position=False)
+    _wait_pilot_failsafe(srv)
+    ready, lines = readiness(link, link.cfg, 1.2)
+    print("\n".join(lines))
+    assert ready
+    time.sleep(3.5)  # the failsafe is raised again: nobody engaged yet
+    assert srv.snapshot()["failsafe_pilot"]
+    assert link.engage() == CommandPath.MANUAL_CONTROL
+    time.sleep(3.5)  # longer than FS_PILOT_TIMEOUT: the engaged keepalive holds it
+    s = srv.snapshot()
+    assert s["armed"] and s["mode"] == "ALT_HOLD" and not s["failsafe_pilot"]
+
+
+def test_preflight_names_a_leak_and_does_not_feed_sticks_to_it(pair):
+    # FS_PILOT_INPUT 0: the leak is the only failsafe, however long the checks take
+    srv, link = pair(position=True, cfg=SimAutopilotConfig(fs_pilot_input=0))
+    srv.set_fault("leak")  # after connecting: ArduSub repeats "Leak Detected" only every 20 s
+    t0 = srv.snapshot()["now_s"]
+    ready, lines = readiness(link, link.cfg, 1.2)
+    print("\n".join(lines))
+    assert not ready
+    fails = [ln for ln in lines if "[FAIL]" in ln]
+    assert fails == ["  [FAIL] failsafe raised: leak failsafe (STATUSTEXT 'Leak Detected')"]
+    assert srv.received("MANUAL_CONTROL", since_s=t0) == []
+
+
+@pytest.mark.parametrize(
+    ("fault", "named"),
+    [
+        ("ekf", "EKF failsafe (SYS_STATUS: AHRS/EKF unhealthy)"),
+        ("battery", "battery failsafe (SYS_STATUS: BATTERY unhealthy)"),
+    ],
+)
+def test_preflight_fails_naming_a_failsafe_that_sticks_do_not_clear(tmp_path, fault, named):
+    srv = start_sim_autopilot(True)
+    srv.set_fault(fault)
+    try:
+        _wait_pilot_failsafe(srv)  # pilot input too: sticks clear that one only
+        rc, out = _preflight(srv.client_url, False, tmp_path, window_s=1.2)
+        assert rc == 1 and "NOT READY" in out
+        assert f"[FAIL] failsafe raised: {named}" in out
+        assert "pilot input" not in out.split("position estimate")[1]
+        assert "cleared by neutral sticks" not in out
+    finally:
+        srv.stop()
 
 
 @pytest.mark.parametrize("position", [True, False], ids=["guided", "alt_hold"])

@@ -7,6 +7,7 @@ estimate (LOCAL_POSITION_NED); heave (depth rate) and yaw rate are always measur
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -118,3 +119,17 @@ def step_response(
     return MotionResult(
         axis, speed, achieved, achieved / speed, first(0.1), first(0.5), disp, ok, len(ts)
     )
+
+
+def velocity_loop_fit(r: MotionResult) -> tuple[float, float] | None:
+    """(tau_s, gain) of a first-order velocity loop that explains a step response.
+
+    The model of ``runtime.velocity_loop``: ``v(t) = gain * u * (1 - exp(-t / tau))``, so
+    gain = achieved / commanded and the 50 % lag gives ``tau = -t50 / ln(1 - 0.5 / gain)``.
+    None when the step never reached half the command (gain <= 0.5, or no 50 % lag): the
+    time constant is then not measurable from it.
+    """
+    gain = r.ratio
+    if not (math.isfinite(gain) and math.isfinite(r.lag_50_s)) or gain <= 0.5:
+        return None
+    return -r.lag_50_s / math.log(1.0 - 0.5 / gain), gain

@@ -6,6 +6,7 @@ Used unchanged by the live link and by ``.tlog`` replay, so both paths decode al
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,6 +46,34 @@ class Heartbeat:
     system_status: int = 0
 
 
+@dataclass(frozen=True, slots=True)
+class SensorStatus:
+    """SYS_STATUS onboard_control_sensors_* bitmasks (MAV_SYS_STATUS_SENSOR)."""
+
+    present: int = 0
+    enabled: int = 0
+    health: int = 0
+
+    def unhealthy(self) -> int:
+        """Bits present and enabled but not healthy: what the autopilot reports as failing."""
+        return self.present & self.enabled & ~self.health
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """One STATUSTEXT from the autopilot.
+
+    Attributes:
+        stamp_s: when it arrived, on the link's clock, s.
+        severity: MAV_SEVERITY (0 emergency ... 2 critical, 4 warning, 6 info).
+        text: the message, NUL padding removed.
+    """
+
+    stamp_s: float
+    severity: int
+    text: str
+
+
 @dataclass(slots=True)
 class TelemetryState:
     """Accumulates telemetry; ``state()`` builds the ``VehicleState`` the runtime reads."""
@@ -62,6 +91,9 @@ class TelemetryState:
     attitude_s: float = NEG_INF
     position_s: float = NEG_INF
     depth_s: float = NEG_INF
+    sensors: SensorStatus = field(default_factory=SensorStatus)
+    sensors_s: float = NEG_INF
+    texts: deque[StatusText] = field(default_factory=lambda: deque(maxlen=200))
     counts: dict[str, int] = field(default_factory=dict)
     first_s: dict[str, float] = field(default_factory=dict)
     last_s: dict[str, float] = field(default_factory=dict)
@@ -95,6 +127,16 @@ class TelemetryState:
             self.depth_s = stamp_s
         elif kind == "SYS_STATUS":
             self.battery_v = convert.mv_to_volts(msg.voltage_battery)
+            self.sensors = SensorStatus(
+                int(msg.onboard_control_sensors_present),
+                int(msg.onboard_control_sensors_enabled),
+                int(msg.onboard_control_sensors_health),
+            )
+            self.sensors_s = stamp_s
+        elif kind == "STATUSTEXT":
+            text = msg.text.decode(errors="replace") if isinstance(msg.text, bytes) else msg.text
+            self.texts.append(StatusText(stamp_s, int(msg.severity), str(text).rstrip("\x00")))
+            return False
         else:
             return False
         return True
