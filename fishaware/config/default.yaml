@@ -113,9 +113,11 @@ perception:
       fin_span_prior_m: 0.088  # fin_height_bl x the stock's fork length (0.2 x 0.44 m); 0: off
       sigma_log_span: 0.3     # pairs whose disparity implies a fin span off this prior cost more
       max_span_ratio: 2.0     # ... and beyond x/÷ 2 are infeasible (wrong partners on one row)
+      fin_aspect: 2.0         # fin span / length: a box's width x this bounds a half-hidden fin's span
       min_search_ncc: 0.6
       refine_radius_px: 3.0
       min_refine_ncc: 0.5
+      border_margin_frac: 0.05  # boxes within 1 px + this x their size of the image border: refused
   route: segment_depth        # segment_depth | bbox_depth | feature | monocular (docs/perception_routes.md)
   mono_fit_from: segment_depth  # monocular: stereo route whose depths its scale fit uses
   segmenter: classical        # classical (in-box) | sam (perception_routes.sam encoder/decoder)
@@ -204,6 +206,7 @@ perception_routes:
     fin_height_bl: 0.2  # caudal-fin span as a fraction of body length
     body_length_rel_sigma: 0.2  # relative std of the fin-based length
     threads: 2  # onnxruntime intra-op threads (matcher: onnx)
+    min_support_ncc: 0.5  # a fin's box must correlate this well with the right image at its disparity
     # stereo: the working range and association (defaults: the perception section's)
   mono:
     model_path: ""  # monocular depth ONNX file
