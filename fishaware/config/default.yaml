@@ -3,8 +3,9 @@
 # One top-level section per component; each maps onto that component's frozen settings
 # dataclass (units are in the key names: _m metres, _s seconds, _deg degrees, _px pixels,
 # _m_s metres per second). Unknown keys, wrong types and out-of-range values are rejected
-# with the file, key path, expectation and the value found. Omitted keys take the defaults
-# shown here. Copy this file and edit it; pass it with --config where a command takes one.
+# with the file, key path, expectation and the value found (a misspelt key names the closest
+# one). A file passed with --config (run, sim; a tune sweep's `config`) is laid over this one
+# key by key: give only the sections and keys you change; the rest keep the values here.
 
 # Stereo camera (the paper's rig: 2 x 1920x1200, 42 mm baseline, 25 fps) and its mount.
 rig:
