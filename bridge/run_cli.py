@@ -377,13 +377,15 @@ def _loop(
 
 
 def _make_safe(link: ArduSubLink, leave_armed: bool, cfg: RunConfig) -> str:
-    """Zero the command, then disarm (forced on a retry) unless asked not to; never raises."""
+    """Hand the vehicle back and disarm (forced on a retry) unless asked not to; never raises.
+
+    One zero command goes out if the vehicle is still ours; after a pilot's takeover, nothing.
+    """
     for attempt in range(3):
         try:
-            link.stop()
-            if leave_armed or not link.telemetry.armed:
-                break
-            link.disarm(cfg.disarm_timeout_s, force=attempt > 0)
+            link.disengage(
+                disarm=not leave_armed, timeout_s=cfg.disarm_timeout_s, force=attempt > 0
+            )
             break
         except LinkError as exc:
             _say(f"disarm attempt {attempt + 1} failed: {exc}")

@@ -135,6 +135,18 @@ class Runtime:
         self.controller.engage(mode)
         return path
 
+    def disengage(
+        self, now_s: float, disarm: bool = True, timeout_s: float | None = None, force: bool = False
+    ) -> bool:
+        """Hand the vehicle back; returns whether the link's one zero command went out.
+
+        The controller decides nothing more; the link sends one zero command (if still engaged
+        in the vehicle's mode), goes quiet, and disarms unless told not to (LinkError if the
+        disarm is refused).
+        """
+        self.controller.disengage(now_s)
+        return self.link.disengage(disarm, timeout_s, force)
+
     # ------------------------------------------------------------------------- tick
     def step(self, now_s: float) -> TickReport:
         """One tick of the loop at time ``now_s`` (see the module docstring)."""

@@ -58,7 +58,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="vehicle without DVL/USBL: ALT_HOLD + MANUAL_CONTROL path, dead reckoning",
     )
     parser.add_argument(
-        "--rate", type=float, default=5.0, help="closed loop: most sim seconds per wall second"
+        "--rate",
+        type=float,
+        default=0.0,
+        help="closed loop: at most this many sim seconds per wall second (default 0: as fast as "
+        "the machine goes; the run is the same either way)",
     )
     parser.add_argument(
         "--config", default=None, help="config YAML laid over fishaware/config/default.yaml"

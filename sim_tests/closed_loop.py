@@ -473,7 +473,7 @@ def run_closed_loop(
         sim.recording = False
         ours = runtime.controller.engaged  # after a pilot's takeover: nothing more from us
         if ours:
-            link.stop()
+            runtime.disengage(sim.now(), disarm=False)  # one zero command, then quiet
         sim.sleep(0.3)
         end_state = (ap.armed, ap.mode.name)
         if ours:

@@ -47,6 +47,12 @@ class MemoryLink:
         self.cmd = VelocityCommand.stop(self.now)
         return self.heard
 
+    def disengage(self, disarm=True, timeout_s=None, force=False):
+        self.stops += 1
+        self.cmd = VelocityCommand.stop(self.now)
+        self.armed = self.armed and not disarm
+        return self.heard
+
     def advance(self, dt):
         body = self.cmd.in_body(self.vehicle.yaw_rad).velocity_m_s
         self.vehicle.step(dt, body, self.cmd.yaw_rate_rad_s)
