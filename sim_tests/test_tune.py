@@ -432,7 +432,10 @@ def _procs_with(marker: str) -> list[int]:
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_at_once_keeping_finished_runs_and_resume_skips_them(tmp_path, monkeypatch):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_stops_at_once_keeping_finished_runs_and_resume_skips_them(
+    tmp_path, monkeypatch, signum
+):
     # Two open-loop runs on two workers: a 2 s one that finishes at once, and a 600 s one
     # (about 30 s of wall time) that is still running when Ctrl-C comes.
     transit = yaml.safe_load((ROOT / "sim_tests/scenarios/transit.yaml").read_text())
@@ -459,13 +462,13 @@ def test_ctrl_c_stops_at_once_keeping_finished_runs_and_resume_skips_them(tmp_pa
             time.sleep(0.05)
         assert len(_procs_with(marker)) >= 3  # tune, its fork server, the workers
         t0 = time.monotonic()
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         stdout, stderr = proc.communicate(timeout=60)
         stopped_s = time.monotonic() - t0
     finally:
         if proc.poll() is None:
             proc.kill()
-    print(f"exit {proc.returncode} {stopped_s:.2f} s after SIGINT\n{stdout}{stderr}")
+    print(f"exit {proc.returncode} {stopped_s:.2f} s after {signum.name}\n{stdout}{stderr}")
     # Behavioural bound, generous for a loaded machine (about 0.7 s measured; before, Ctrl-C
     # waited for the long run to finish). The long run needs tens of seconds more.
     assert stopped_s < 10.0
