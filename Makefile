@@ -24,7 +24,7 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
-	$(PY) -m mypy fishaware perception estimation planner control bridge
+	$(PY) -m mypy fishaware perception estimation planner control bridge sim_tests
 	$(VENV)/bin/lint-imports
 
 test: lint

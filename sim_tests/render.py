@@ -154,7 +154,7 @@ def _fin_outline() -> FloatArray:
     area = 0.5 * cross.sum()
     cx = ((x + xn) * cross).sum() / (6 * area)
     cy = ((y + yn) * cross).sum() / (6 * area)
-    return pts - [cx, cy]
+    return np.asarray(pts - [cx, cy], dtype=np.float64)
 
 
 _FIN = _fin_outline()
@@ -264,7 +264,7 @@ def _render_view(
     camera: Frame,
     water: WaterOptics,
     rng: np.random.Generator,
-    base_colour: FloatArray,
+    base_colour: NDArray[np.float32],
 ) -> tuple[NDArray[np.uint8], ViewTruth]:
     W, H = int(calib.image_width_px), int(calib.image_height_px)
     labels = np.zeros((H, W), dtype=np.int32)

@@ -34,6 +34,8 @@ if TYPE_CHECKING:
 class _TcpServer(mavutil.mavtcpin):  # type: ignore[misc]
     """pymavlink's tcpin, but a closed peer frees the slot for the next client."""
 
+    port: socket.socket | None  # the accepted client (pymavlink's untyped attribute)
+
     def recv(self, n: int | None = None) -> Any:
         had_peer = self.port is not None
         data = super().recv(n)
