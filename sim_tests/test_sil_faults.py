@@ -1,6 +1,8 @@
 """Faults injected into the simulated closed loop, each with its expected reaction asserted.
 
-All on the short ``transit`` case (through the school at 6 m depth) over real MAVLink.
+All on the short ``transit`` case (through the school at 6 m depth) over MAVLink, with what
+reached the vehicle counted at the simulated autopilot (``SimAutopilot.commands``). The ROS
+graph's half of the same matrix is in ``tests/ros/``.
 """
 
 import numpy as np
@@ -28,6 +30,11 @@ def run(faults, **kw):
     m = run_case("transit", 0, faults=faults, keep_trace=True, **kw)
     print(m["case"], _events(m), m["events_autopilot"][-5:])
     return m
+
+
+def _motion_at_vehicle(m, t0, t1=np.inf):
+    """Stick and setpoint messages the autopilot received in [t0, t1]."""
+    return [t for t in m["trace"]["motion_received_s"] if t0 <= t <= t1]
 
 
 def test_camera_blackout_slows_to_a_stop_and_recovers():
@@ -68,6 +75,8 @@ def test_telemetry_loss_stops_commanding_and_recovers():
     assert any(mode == "link_lost" and 10.0 <= t <= 11.2 for t, mode in ev), ev
     after = [mode for t, mode in ev if t >= 13.0]
     assert not [t for t in m["trace"]["sent_s"] if 11.2 <= t <= 13.0]
+    # commands still reach the vehicle in a downlink loss: none did once the loss was seen
+    assert not _motion_at_vehicle(m, 11.2, 13.0)
     if "pilot_override" in after:
         assert not m["closed_loop"]["end_armed"]
     else:
@@ -83,14 +92,16 @@ def test_autopilot_reboot_is_a_pilot_override_never_rearmed():
     assert ev[-1][1] == "pilot_override", ev
     assert not m["closed_loop"]["end_armed"]
     assert not [t for t in m["trace"]["sent_s"] if t > 12.5]
+    # the rebooted vehicle (disarmed, MANUAL) hears nothing from us: no sticks, no setpoints
+    assert not _motion_at_vehicle(m, 12.0)
 
 
 def test_planner_failure_sends_the_safe_command():
     m = run(Faults(planner_failure_s=(10.0, 13.0)))
     ev = _events(m)
     assert any(mode == "planner_fallback" and 10.0 <= t <= 10.3 for t, mode in ev), ev
-    reasons = {r for t, r in m["trace"]["reasons"] if 10.1 <= t <= 12.9}
-    assert reasons and reasons <= {"hold", "back_away"}, reasons
+    kinds = {k for t, k in m["trace"]["kinds"] if 10.1 <= t <= 12.9}
+    assert kinds and kinds <= {"hold", "back_away"}, kinds
     assert m["closed_loop"]["planner_fallbacks"] >= 25
     assert m["min_clearance_body_lengths"] >= 1.0
 
@@ -106,8 +117,23 @@ def test_garbage_observations_are_refused_and_counted():
 
 
 def test_pilot_mode_switch_stops_commanding():
-    m = run(Faults(pilot_mode_switch_at_s=10.0))
+    # half-way between two of the autopilot's 1 Hz heartbeats (the worst case is just after one)
+    m = run(Faults(pilot_mode_switch_at_s=10.5))
     ev = _events(m)
     assert ev[-1][1] == "pilot_override", ev
-    assert not [t for t in m["trace"]["sent_s"] if t > 10.3]
     assert m["closed_loop"]["end_mode"] == "MANUAL"
+    # Counted at the vehicle. The switch is known from the autopilot's next HEARTBEAT (1 Hz):
+    # the link goes quiet on it, the controller's next tick reports the override. From then on
+    # not one stick or setpoint message reaches the vehicle (GUIDED setpoints in that window
+    # are ignored by ArduSub in MANUAL; see docs/mavlink.md for the window on the stick path).
+    seen = next(t for t, mode in ev if mode == "pilot_override")
+    window = _motion_at_vehicle(m, 10.5, seen)
+    late = _motion_at_vehicle(m, seen)
+    before = _motion_at_vehicle(m, 5.0, 10.0)
+    print(
+        f"stick/setpoint messages at the vehicle: {len(before)} in 5-10 s, {len(window)} between "
+        f"the switch at 10.5 s and the override seen at {seen:.2f} s, {len(late)} after"
+    )
+    assert 10.5 < seen <= 11.6  # within one heartbeat period and one tick
+    assert not [t for t in m["trace"]["sent_s"] if t >= seen]
+    assert len(before) >= 50 and late == []
