@@ -41,12 +41,19 @@ def write_recording(
     speed_m_s: float = 0.3,
     range_m: tuple[float, float] = (0.5, 4.0),
     progress: bool = False,
+    jpeg_quality: int | None = None,
 ) -> Path:
     """Render ``n_frames`` of a school swimming past the camera; returns ``out_dir``.
 
     The fins start uniformly in depth over ``range_m`` (m along the optical axis);
-    ``progress`` shows a bar on stderr.
+    ``progress`` shows a bar on stderr. Images are lossless PNG, or JPEG of ``jpeg_quality``
+    (1-100) when given: the sensor noise makes PNG ~10x larger than JPEG q90.
     """
+    if jpeg_quality is not None and not 1 <= jpeg_quality <= 100:
+        raise ValueError(f"jpeg_quality: expected 1-100, found {jpeg_quality}")
+    ext, params = (
+        (".png", []) if jpeg_quality is None else (".jpg", [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
+    )
     from tqdm import tqdm
 
     rng = np.random.default_rng(seed)
@@ -71,8 +78,8 @@ def write_recording(
                 calib, T, centre + velocity * t, direction, bl, ids, water, rng, t, i, beat
             )
             assert r.frame.right is not None
-            cv2.imwrite(str(out_dir / "left" / f"{i:06d}.png"), r.frame.left)
-            cv2.imwrite(str(out_dir / "right" / f"{i:06d}.png"), r.frame.right)
+            cv2.imwrite(str(out_dir / "left" / f"{i:06d}{ext}"), r.frame.left, params)
+            cv2.imwrite(str(out_dir / "right" / f"{i:06d}{ext}"), r.frame.right, params)
             gt.write(json.dumps(to_record(r, min_px)) + "\n")
             st.write(f"{i},{t:.6f}\n")
     return out_dir
@@ -87,6 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scale", type=float, default=1.0, help="resolution x 1920x1200")
     ap.add_argument("--turbid", action="store_true")
+    ap.add_argument("--fps", type=float, default=25.0, help="frame rate, Hz")
+    ap.add_argument("--speed-m-s", type=float, default=0.3, help="fish swimming speed, m/s")
+    ap.add_argument(
+        "--range-m", type=float, nargs=2, default=(0.5, 4.0), metavar=("MIN", "MAX"),
+        help="fins start at depths uniform in MIN..MAX m along the optical axis",
+    )  # fmt: skip
+    ap.add_argument("--jpeg-quality", type=int, help="write JPEG of this quality, not PNG")
     a = ap.parse_args(argv)
     if a.out.exists() and (not a.out.is_dir() or any(a.out.iterdir())):
         found = "a file" if not a.out.is_dir() else "a folder with files in it"
@@ -99,11 +113,27 @@ def main(argv: list[str] | None = None) -> int:
     if a.frames < 1:
         print(f"render_recording: --frames: expected 1 or more, found {a.frames}", file=sys.stderr)
         return 1
+    bad = [
+        f"{flag}: expected {want}, found {found}"
+        for flag, ok, want, found in (
+            ("--fps", a.fps > 0, "more than 0", a.fps),
+            ("--range-m", 0 < a.range_m[0] < a.range_m[1], "0 < MIN < MAX", list(a.range_m)),
+            ("--jpeg-quality", a.jpeg_quality is None or 1 <= a.jpeg_quality <= 100, "1-100",
+             a.jpeg_quality),
+        )
+        if not ok
+    ]  # fmt: skip
+    if bad:
+        print(f"render_recording: {bad[0]}", file=sys.stderr)
+        return 1
     calib = StereoCalibration.from_rig(StereoRigConfig())
     if a.scale != 1.0:
         calib = calib.scaled(a.scale)
     water = WaterOptics.turbid() if a.turbid else WaterOptics.clear()
-    write_recording(a.out, calib, a.frames, a.seed, water, a.fish, progress=True)
+    write_recording(
+        a.out, calib, a.frames, a.seed, water, a.fish, a.fps, a.speed_m_s,
+        (a.range_m[0], a.range_m[1]), progress=True, jpeg_quality=a.jpeg_quality,
+    )  # fmt: skip
     print(f"wrote {a.frames} frames to {a.out}")
     return 0
 
