@@ -404,6 +404,8 @@ def run_closed_loop(
         if render_pipeline is not None:
             return render_pipeline.observe(t)
         dets = world.observe()
+        if sim.recording:  # the camera model's counts (metrics "observation"), as open loop
+            recorder.record_detections(dets)
         left = bytetrack.step(dets.left)
         obs = observations_from_detections(calib, left, dets.right, pcfg.depth)
         return dataclasses.replace(obs, stamp_s=t)
@@ -487,6 +489,8 @@ def run_closed_loop(
     mission = runtime.controller.mission
     complete = mission is not None and mission.progress() >= 1.0
     metrics = recorder.result(world.school, seed, wall, complete, world.static_objects)
+    if render_pipeline is not None:  # rendered images replace the camera model: no counts of it
+        del metrics["observation"]
     metrics["controller"] = "closed_loop" if loop.fish_aware else "closed_loop_fish_unaware"
     metrics.update(scorer.result().as_dict())
     metrics["closed_loop"] = _loop_metrics(runtime, ticks, loop, end_state)

@@ -18,6 +18,7 @@ import numpy as np
 
 from fishaware.frames import FloatArray
 from sim_tests.objects import Shape, body_distance
+from sim_tests.observation import SimStereoDetections
 from sim_tests.scenario import ScenarioConfig
 from sim_tests.school import FishSchool
 
@@ -149,6 +150,20 @@ class MetricsRecorder:
                 bound = float(d0.min()) + float(L.max())
                 dist, _ = body_distance(shape, school.centre_m, school.direction, L, bound)
                 self.object_closest_m[k].append(float(dist.min()))
+
+    def record_detections(self, dets: SimStereoDetections) -> None:
+        """Add one frame of the camera model (``World.observe()``), counted against its truth.
+
+        Fins in view are those inside the left image and range; a left detection is true when it
+        has a ``gt_fish_id``, clutter otherwise (-1); a stereo pair is a fish detected in both
+        images. The open-loop runner feeds every ``observe_every_s``, the closed loop every
+        camera frame the runtime receives.
+        """
+        gl = dets.left.gt_fish_id if dets.left.gt_fish_id is not None else np.zeros(0, np.int64)
+        gr = dets.right.gt_fish_id if dets.right.gt_fish_id is not None else np.zeros(0, np.int64)
+        true_left = int(np.count_nonzero(gl >= 0))
+        pairs = len(np.intersect1d(gl[gl >= 0], gr[gr >= 0]))
+        self.record_observation(len(dets.gt_fish_id), true_left, len(gl) - true_left, pairs)
 
     def record_observation(self, in_view: int, true_left: int, false_left: int, pairs: int) -> None:
         """Add one camera frame: fins in view, true and false left detections, stereo pairs."""

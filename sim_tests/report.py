@@ -237,7 +237,7 @@ def write_run(res: RunResult, out_dir: Path, plots: bool = True) -> None:
             ],
             "",
         ]
-    if m["observation"]["frames"]:
+    if m.get("observation", {}).get("frames"):  # absent in --render runs
         o = m["observation"]
         lines += [
             f"Camera model ({o['frames']} frames): {o['fins_in_view_mean']:.2f} fins in view, "

@@ -31,13 +31,7 @@ class RunResult:
 
 
 def _observe(world: World, recorder: MetricsRecorder) -> None:
-    obs = world.observe()
-    left, right = obs.left, obs.right
-    gl = left.gt_fish_id if left.gt_fish_id is not None else np.zeros(0, np.int64)
-    gr = right.gt_fish_id if right.gt_fish_id is not None else np.zeros(0, np.int64)
-    true_left = int(np.count_nonzero(gl >= 0))
-    pairs = len(np.intersect1d(gl[gl >= 0], gr[gr >= 0]))
-    recorder.record_observation(len(obs.gt_fish_id), true_left, len(gl) - true_left, pairs)
+    recorder.record_detections(world.observe())
 
 
 def run_scenario(
