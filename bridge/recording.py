@@ -15,15 +15,31 @@ ship, messages are the dicts ``bridge.ros.convert`` produces. Topics (REP-103 fr
 | /fishaware/status | diagnostic_msgs/DiagnosticArray | planner status, watchdogs, link |
 
 An existing file is never overwritten: the recorder refuses to open a path that exists.
+
+**Time.** Log times and header stamps are the run's own clock: sim time from 0 for
+``fishaware sim`` (so a seeded run's messages depend on nothing else), the host's monotonic
+clock (seconds since boot) for ``fishaware run``. Either way Foxglove shows dates in January
+1970. The wall-clock moment is kept beside them: the first message also writes a metadata
+record ``time_base`` (``first_log_time_s``, ``wall_clock_unix_ns`` and ``wall_clock_utc`` at
+that moment; ``read_time_base`` reads it back), shown in Foxglove's metadata panel and by
+``mcap info``/``mcap get metadata``. The stamps are not shifted onto the wall clock: a
+simulation runs faster than real time (no wall-clock base is true for the whole run), ROS 2
+records a ``use_sim_time`` graph the same way, and shifted log times would disagree with the
+messages' own header stamps.
 """
 
 from __future__ import annotations
 
+import datetime
 import re
 import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mcap.reader import make_reader
 from mcap_ros2.writer import Writer
 
 _BUILTIN = {
@@ -101,15 +117,63 @@ TOPICS: dict[str, str] = {
 }
 
 
+TIME_BASE_METADATA = "time_base"
+
+
+@dataclass(frozen=True, slots=True)
+class TimeBase:
+    """When a recording's first message was written, on its own clock and on the wall clock.
+
+    Attributes:
+        first_log_time_s: log time of the first message, s on the run's clock.
+        wall_clock_unix_ns: the wall clock (Unix time, ns) when it was written.
+    """
+
+    first_log_time_s: float
+    wall_clock_unix_ns: int
+
+    @property
+    def wall_clock_utc(self) -> str:
+        """``wall_clock_unix_ns`` as an ISO 8601 UTC time, to the microsecond."""
+        t = datetime.datetime.fromtimestamp(self.wall_clock_unix_ns / 1e9, tz=datetime.UTC)
+        return t.isoformat(timespec="microseconds")
+
+    def as_metadata(self) -> dict[str, str]:
+        """The ``time_base`` metadata record's key/values (MCAP metadata is strings)."""
+        return {
+            "first_log_time_s": repr(self.first_log_time_s),
+            "wall_clock_unix_ns": str(self.wall_clock_unix_ns),
+            "wall_clock_utc": self.wall_clock_utc,
+            "clock": "log times are the run's clock (fishaware sim: sim time; fishaware run: "
+            "the host's monotonic clock), not the wall clock",
+        }
+
+
+def read_time_base(path: str | Path) -> TimeBase | None:
+    """The ``time_base`` record of an MCAP file (None in a file written without one)."""
+    with Path(path).open("rb") as fh:
+        for record in make_reader(fh).iter_metadata():
+            if record.name == TIME_BASE_METADATA:
+                d = record.metadata
+                return TimeBase(float(d["first_log_time_s"]), int(d["wall_clock_unix_ns"]))
+    return None
+
+
 class McapRecorder:
     """Writes ROS 2-encoded messages to a new MCAP file.
 
     Args:
         path: the file to create; it must not exist yet (recordings are never overwritten).
         metadata: key/values stored in the file (scenario, seed, config hash, ...).
+        wall_clock_ns: the wall clock (Unix ns) read once, for the ``time_base`` record.
     """
 
-    def __init__(self, path: str | Path, metadata: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        metadata: dict[str, str] | None = None,
+        wall_clock_ns: Callable[[], int] = time.time_ns,
+    ) -> None:
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(f"recording {self.path}: expected a new file, found one already")
@@ -118,6 +182,8 @@ class McapRecorder:
         self._writer = Writer(self._fh)
         self._schemas: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
+        self.time_base: TimeBase | None = None
+        self._wall_clock_ns = wall_clock_ns
         if metadata:
             self._writer.add_metadata("fishaware", metadata)
 
@@ -129,6 +195,9 @@ class McapRecorder:
             schema = self._writer.register_msgdef(datatype, message_definition(datatype))
             self._schemas[datatype] = schema
         t_ns = round(stamp_s * 1e9)
+        if self.time_base is None:
+            self.time_base = TimeBase(float(stamp_s), int(self._wall_clock_ns()))
+            self._writer.add_metadata(TIME_BASE_METADATA, self.time_base.as_metadata())
         self._writer.write_message(topic, schema, message, log_time=t_ns, publish_time=t_ns)
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
