@@ -64,3 +64,72 @@ def test_wait_for_stop_takes_a_blocked_signal_and_notices_a_dead_executor():
     print(f"pending SIGINT taken after {took_signal:.3f} s; --duration 0.3 s ended after "
           f"{took_duration:.3f} s")  # fmt: skip
     assert took_signal < 0.1 and 0.29 < took_duration < 1.0
+
+
+def _churn_timers(executor_cls, cycles=5, spin_s=0.5):
+    """Start, spin and shut down a graph ``cycles`` times while another thread cancels and
+    resets its 1 ms timers; the errors the executor's tasks raised, over all cycles."""
+    import threading
+
+    import rclpy
+    from rclpy.node import Node
+
+    from bridge.ros.executor import drain
+
+    errors = []
+    for _ in range(cycles):
+        rclpy.init()
+        nodes = [Node(f"churn_{i}") for i in range(2)]
+        timers = [n.create_timer(0.001, lambda: None) for n in nodes for _ in range(3)]
+        executor = executor_cls(num_threads=4)
+        for n in nodes:
+            executor.add_node(n)
+        stop = threading.Event()
+
+        def churn(stop=stop, timers=timers):
+            while not stop.is_set():
+                for t in timers:
+                    t.cancel()
+                    t.reset()
+
+        th = threading.Thread(target=churn)
+        th.start()
+        try:
+            t_end = time.monotonic() + spin_s
+            while time.monotonic() < t_end:
+                try:  # spin_once re-raises what a finished task raised
+                    executor.spin_once(timeout_sec=0.01)
+                except Exception as exc:
+                    errors.append(exc)
+            for t in timers:  # shutting down: every timer cancelled while the pool may run
+                t.cancel()
+        finally:
+            stop.set()
+            th.join()
+        errors += drain(executor)
+        executor.shutdown(timeout_sec=5.0)
+        for n in nodes:
+            n.destroy_node()
+        rclpy.shutdown()
+    return list({id(e): e for e in errors}.values())  # spin_once and drain see the same task
+
+
+def test_timers_cancelled_while_the_executor_spins_raise_nothing():
+    """Issue 14 item 7: ``RCLError: failed to call timer: timer is canceled`` at shutdown.
+
+    rclpy 7.1.5's executor calls a timer it found ready later, in a pool thread; a cancel in
+    between (here from another thread, as a future's done-callback or a shutdown does) raised
+    in the executor's task and the launcher exited 1. The stock executor shows it on this
+    schedule (the control: if a later rclpy fixes it, ``GraphExecutor`` can go); the graph's
+    executor skips such a timer.
+    """
+    from rclpy.executors import MultiThreadedExecutor
+
+    from bridge.ros.executor import GraphExecutor
+
+    stock = _churn_timers(MultiThreadedExecutor)
+    ours = _churn_timers(GraphExecutor)
+    print(f"timer-cancel races over 5 start/stop cycles: stock executor {len(stock)} errors "
+          f"({sorted({str(e)[:40] for e in stock})}), GraphExecutor {len(ours)}")  # fmt: skip
+    assert stock and all("timer is canceled" in str(e) for e in stock)
+    assert ours == []
