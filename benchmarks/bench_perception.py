@@ -10,11 +10,17 @@ Rows (median of repeats, 2 onnxruntime threads; the machine may be shared, so re
   pipeline's rate (detector on both images + decoding + the rest), also with the right boxes
   found by row search (detector on the left image only).
 
+The machine's load average (1 min) is printed before and after, with the CPU count: on a shared
+machine the absolute times are those of that load, not of an idle one. Nothing is scaled to an
+"idle" figure. The full-frame remap row is a yardstick timed in the same run: each total is
+also printed as a multiple of it.
+
 Run: ``.venv/bin/python benchmarks/bench_perception.py``
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import sys
 import tempfile
@@ -48,7 +54,11 @@ from sim_tests.render import (
     to_record,
 )
 
-IDLE_FULL_REMAP_MS = 26.0
+
+def load_line(when: str) -> str:
+    """The 1/5/15-minute load averages and the CPU count, for the record."""
+    one, five, fifteen = os.getloadavg()
+    return f"load average {when}: {one:.2f} {five:.2f} {fifteen:.2f} ({os.cpu_count()} CPUs)"
 
 
 def timed(fn: Callable[[], object], repeats: int) -> float:
@@ -80,6 +90,7 @@ def scene_with_30_fins():
 
 
 def main() -> int:
+    print(load_line("at start"))
     calib, r, left, right = scene_with_30_fins()
     L, R = r.frame.left, r.frame.right
     assert R is not None
@@ -154,14 +165,9 @@ def main() -> int:
     print("\nRectification, distorted rig, ms:")
     print(f"  remap two full 1920x1200 frames                      {full:8.2f}")
     print(f"  30 points + 30 boxes + 30 box patches (one view)      {timed(roi, 5):8.2f}")
-    # DESIGN.md measured ~26 ms for this remap on an idle machine: the ratio says how loaded
-    # the shared cores are now, so the totals can be read as idle-machine estimates.
-    load = full / IDLE_FULL_REMAP_MS
-    print(
-        f"\nLoad factor (full remap / {IDLE_FULL_REMAP_MS:.0f} ms idle) {load:.1f}, idle estimates:"
-    )
-    print(f"  {'total except detector, SegmentDepth':52s} {rest_seg / load:8.2f}")
-    print(f"  {'total except detector, BBoxDepth':52s} {rest_box / load:8.2f}")
+    print("\nTotals as multiples of the full remap (same run, same load):")
+    print(f"  {'total except detector, SegmentDepth':52s} {rest_seg / full:8.3f}")
+    print(f"  {'total except detector, BBoxDepth':52s} {rest_box / full:8.3f}")
 
     print("\nYOLOv8n-sized detector (random weights), 2 threads, per stereo frame:")
     head = ("input", "infer ms/img", "detector Hz", "pipeline Hz", "ratio", "row-search Hz")
@@ -192,6 +198,7 @@ def main() -> int:
             f"  (model: {size['params_M']:.2f} M parameters, "
             f"{size['gflops_640']:.1f} GFLOPs at 640 px)"
         )
+    print(load_line("at end"))
     return 0
 
 
