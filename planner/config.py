@@ -169,9 +169,12 @@ class PlannerConfig:
         0.08,
         0.0,
         10.0,
-        "over this wall-clock solve time the plan is discarded, s (0: off). Live runs only: "
-        "the simulator turns it off, so a seeded run decides the same on a busy machine, and "
-        "the work budget below holds everywhere",
+        "over this much CPU time of the planning thread the plan is discarded, s; a plan that "
+        "took longer than its first stage (dt_s, at least this budget) on the wall clock is "
+        "discarded as stale (0: both off). Live runs only: the simulator turns them off, so a "
+        "seeded run decides the same on a busy machine, and the work budget below holds "
+        "everywhere. CPU, not wall, time: on a shared machine a solve waits for the CPU, and a "
+        "fallback computed after the same wait would be no earlier",
     )
     max_admm_iterations_per_tick: int = spec(
         1000,
@@ -208,6 +211,16 @@ class PlannerConfig:
                 f"planner.net_margin_m: expected < pen_radius_m ({self.pen_radius_m}), "
                 f"found {self.net_margin_m}"
             )
+
+    @property
+    def stale_after_s(self) -> float:
+        """Wall-clock age at which a plan is stale, s: its first stage, at least the CPU budget.
+
+        Infinite when ``time_budget_s`` is 0 (the simulator: no real-time limits at all).
+        """
+        if self.time_budget_s <= 0:
+            return float("inf")
+        return max(self.time_budget_s, self.dt_s)
 
     @property
     def times_offsets_s(self) -> tuple[float, ...]:

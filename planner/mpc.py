@@ -223,6 +223,7 @@ class Planner:
     ) -> PlanResult:
         """Plan one tick. Never raises on bad data: a bad input gives INVALID_INPUT + fallback."""
         t_start = time.perf_counter()
+        cpu_start = time.thread_time()  # the budget counts this thread's work, not the wait
         cfg = self.cfg
         times = self.horizon_times(now_s)
         fish_err = check_forecast(fish, times)
@@ -309,7 +310,11 @@ class Planner:
             X_lin, U_lin = sol.X, sol.U
             converged = step < cfg.scp_tolerance_m
             over = (
-                cfg.time_budget_s > 0 and time.perf_counter() - t_start > cfg.time_budget_s
+                cfg.time_budget_s > 0
+                and (
+                    time.thread_time() - cpu_start > cfg.time_budget_s
+                    or time.perf_counter() - t_start > cfg.stale_after_s
+                )
             ) or (0 < cfg.max_admm_iterations_per_tick < admm)
             if converged or over or iters >= cfg.max_scp_iterations:
                 break
@@ -321,7 +326,9 @@ class Planner:
         hard_all = braking_hard_minima(fish.position_m, d_hard, brake_path, times - now_s, cfg)
         hard_all[sel] = dh_k
         min_bl, margin = _clearance(path, fish, hard_all, self.r_vehicle_m)
-        failure = _failure(sol, time.perf_counter() - t_start, admm, margin, cfg)
+        failure = _failure(
+            sol, time.perf_counter() - t_start, time.thread_time() - cpu_start, admm, margin, cfg
+        )
         if failure is not None:
             return self._fallback(
                 failure[0],
@@ -487,9 +494,17 @@ class Planner:
 
 
 def _failure(
-    sol: QPSolution, elapsed_s: float, admm: int, hard_margin_m: float, cfg: PlannerConfig
+    sol: QPSolution,
+    elapsed_s: float,
+    cpu_s: float,
+    admm: int,
+    hard_margin_m: float,
+    cfg: PlannerConfig,
 ) -> tuple[PlanStatus, str] | None:
-    """Why this tick's plan may not be sent, or None when it may."""
+    """Why this tick's plan may not be sent, or None when it may.
+
+    ``elapsed_s`` is the solve's wall-clock time, ``cpu_s`` the planning thread's CPU time.
+    """
     if not sol.solved:
         if "infeasible" in sol.status and "dual" not in sol.status:
             return PlanStatus.INFEASIBLE, f"OSQP: {sol.status}"
@@ -501,11 +516,17 @@ def _failure(
             PlanStatus.OVER_BUDGET,
             f"solver work {admm} OSQP iterations, budget {cfg.max_admm_iterations_per_tick}",
         )
-    if cfg.time_budget_s > 0 and elapsed_s > cfg.time_budget_s:
+    if cfg.time_budget_s > 0 and cpu_s > cfg.time_budget_s:
         budget_ms = cfg.time_budget_s * 1e3
         return (
             PlanStatus.OVER_BUDGET,
-            f"solve took {elapsed_s * 1e3:.1f} ms, budget {budget_ms:.1f} ms",
+            f"solve used {cpu_s * 1e3:.1f} ms of CPU, budget {budget_ms:.1f} ms",
+        )
+    if elapsed_s > cfg.stale_after_s:
+        return (
+            PlanStatus.OVER_BUDGET,
+            f"plan {elapsed_s * 1e3:.1f} ms old when solved, stale after "
+            f"{cfg.stale_after_s * 1e3:.1f} ms (its first stage)",
         )
     if hard_margin_m < -cfg.verify_tolerance_m:
         return (

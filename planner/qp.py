@@ -226,7 +226,7 @@ class MPCQP:
             polishing=cfg.osqp_polish,
             warm_starting=True,
             verbose=False,
-            time_limit=cfg.time_budget_s if cfg.time_budget_s > 0 else 1e10,
+            time_limit=min(cfg.stale_after_s, 1e10),  # wall clock: OSQP has no CPU timer
         )
 
     def update(

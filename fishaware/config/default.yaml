@@ -175,7 +175,7 @@ planner:
   back_away_speed_m_s: 0.3  # speed of the back-away fallback, m/s
   max_scp_iterations: 1  # QP solves per tick (1: real-time iteration, the plan converges across ticks)
   scp_tolerance_m: 0.005  # SCP stops when the plan moves less than this
-  time_budget_s: 0.08  # over this wall-clock solve time the plan is discarded, s (0: off; live runs only, the simulator turns it off)
+  time_budget_s: 0.08  # over this much CPU time of the planning thread the plan is discarded, and a plan older than its first stage (dt_s) on the wall clock, s (0: both off; live runs only, the simulator turns them off)
   max_admm_iterations_per_tick: 1000  # work budget: over this many OSQP iterations in a tick the plan is discarded (0: off)
   verify_tolerance_m: 0.005  # allowed hard-minimum shortfall in checks, m
   osqp_eps_abs: 0.0003  # OSQP absolute tolerance
