@@ -68,6 +68,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog=f"fishaware {name}", description=COMMANDS[name][1])
     module.add_arguments(parser)
     ns = parser.parse_args(args[1:])
+    if name == "ros" and getattr(ns, "sim", False):
+        # `ros launch --sim`: the simulator builds its side of the graph and hands it to the
+        # launcher (bridge never imports sim_tests). Its imports start threads (BLAS, rclpy),
+        # so the launcher's stop signals are blocked first: every thread inherits the mask.
+        module.block_stop_signals()
+        module = importlib.import_module("sim_tests.ros_sim")
     try:
         return int(module.run(ns))
     except KeyboardInterrupt:

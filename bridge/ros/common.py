@@ -28,6 +28,8 @@ FISH_MARKERS = "/fishaware/fish_markers"
 ODOMETRY = "/fishaware/odometry"
 CMD_VEL = "/fishaware/cmd_vel"
 PLAN = "/fishaware/plan"
+#: The controller's decision every tick (DiagnosticArray: kind, mode, reason), as recorded.
+STATUS = "/fishaware/status"
 ANNOTATED = "/fishaware/stereo/left/annotated"
 DIAGNOSTICS = "/diagnostics"
 
@@ -48,6 +50,10 @@ INFO_QOS = _qos(
 )
 #: Per-frame results and state: reliable, a few deep.
 STATE_QOS = _qos(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE)
+#: Observations into the controller: reliable and deep (every frame counts for the tracker).
+OBSERVATION_QOS = _qos(
+    history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE
+)
 #: Commands: only the newest matters.
 COMMAND_QOS = _qos(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 

@@ -1,21 +1,28 @@
-"""``fishaware ros launch [--sim]``: the whole node graph in one process.
+"""``fishaware ros launch``: the whole node graph in one process.
 
-All nodes share one ``MultiThreadedExecutor`` (each node's callbacks stay serialised, nodes run
-in parallel). One SIGINT/SIGTERM shuts the executor down, stops the vehicle through the link
-and closes it (the signals are taken synchronously by the main thread, see ``wait_for_stop``).
-Without ``--sim`` the graph reads a recording (``--source``: the perception node reads it
-directly when there is a ``--detector``, unless ``--image-topics`` puts it on the camera topics
-through a stereo_source node) or subscribes to camera topics published by someone else, and
-talks to the autopilot at ``--url``; with ``--sim`` it
-starts the simulated ArduSub on a free loopback port and flies it: in a scenario's world
-(``--scenario``, default net_inspection; ``sim_tests/ros_sim.py``), whose fish reach the graph
-from the observation model on the perception node's topic and whose metrics go to
-``--metrics-out`` at stop, or (``--scenario none``) as a bare vehicle at 5 m depth.
-With a scenario the graph runs on sim time: every node has ``use_sim_time`` (one global
-parameter override at ``rclpy.init``), the world publishes ``/clock`` and holds it at each of
-the planner's ticks until the tick's command has arrived (lockstep, at most ``--rate`` sim
-seconds per wall second), and the MAVLink link's stamps and timeouts read the same sim time.
-``--duration`` is wall time.
+All nodes share one ``GraphExecutor`` (``bridge/ros/executor.py``: rclpy's multi-threaded
+executor, safe against a timer cancelled mid-wait); each node's callbacks stay serialised, nodes
+run in parallel. The ``controller`` node (``bridge/ros/controller_node.py``) wraps the runtime's
+control core and owns the vehicle link, as ``fishaware run`` does: nothing reaches the autopilot
+that the runtime would not send.
+
+Without ``--sim`` the graph talks to the autopilot at ``--url``: it connects and publishes
+(odometry, fish, status) but arms and engages only on request, the controller's ``~/engage``
+service, or at start with ``--engage-at-start`` for unattended use. It reads a recording
+(``--source``: the perception node reads it directly when there is a ``--detector``, unless
+``--image-topics`` puts it on the camera topics through a stereo_source node) or subscribes to
+camera topics published by someone else. Without a vehicle (no ``--url``, or
+``--no-vehicle``) there is no controller: the graph only perceives.
+
+``--sim`` is the simulator's: the ``fishaware`` CLI hands it to ``sim_tests/ros_sim.py``, which
+builds the world and the simulated ArduSub and passes them here as a ``Plant`` (its settings,
+a link factory, extra nodes, what to close); ``bridge`` never imports ``sim_tests``. The
+simulated vehicle is engaged at start, as ``fishaware sim`` does (``--no-engage-at-start``: on
+request only).
+
+One SIGINT/SIGTERM (taken synchronously by the main thread, see ``wait_for_stop``) or the end
+of ``--duration`` (wall time) hands an engaged vehicle back (zero setpoint, then disarm unless
+``--leave-armed``), stops the executor, closes the link and the plant, and exits 0.
 """
 
 from __future__ import annotations
@@ -26,20 +33,31 @@ import signal
 import sys
 import threading
 import time
-from typing import Any
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
-from fishaware.config import ConfigError, from_mapping, load_yaml
+from fishaware.config import ConfigError
 
-_DEFAULT_CONFIG = "fishaware/config/default.yaml"
-#: The planner node's tick rate, Hz (the simulator's lockstep gate follows it).
-PLANNER_RATE_HZ = 10.0
+if TYPE_CHECKING:
+    from rclpy.node import Node
+
+    from bridge.mavlink.config import MavlinkConfig
+    from bridge.mavlink.link import VehicleLink
+    from bridge.ros.controller_node import ControllerNode
+    from bridge.settings import Settings
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``fishaware ros launch`` options."""
     sub = parser.add_subparsers(dest="ros_command", metavar="ROS_COMMAND", required=True)
     p = sub.add_parser("launch", help="start the whole node graph (Ctrl-C stops it)")
-    p.add_argument("--sim", action="store_true", help="fly the simulated ArduSub")
+    p.add_argument(
+        "--sim",
+        action="store_true",
+        help="fly the simulated ArduSub (engaged at start, as `fishaware sim` does, unless "
+        "--no-engage-at-start)",
+    )
     p.add_argument("--config", default=None, help="config YAML (default: the shipped one)")
     p.add_argument("--source", default=None, help="video / side-by-side video / image folder")
     p.add_argument("--right", default=None, help="right video when --source is the left one")
@@ -58,7 +76,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="fin detector: an ONNX file, or module:factory returning a perception Detector",
     )
     p.add_argument("--url", default=None, help="autopilot link URL (pymavlink syntax)")
-    p.add_argument("--no-vehicle", action="store_true", help="start without a vehicle link")
+    p.add_argument(
+        "--no-vehicle",
+        action="store_true",
+        help="start without a vehicle link (and so without the controller: perception only)",
+    )
+    p.add_argument(
+        "--engage-at-start",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="arm and engage the vehicle once the graph is up (default: only --sim does; with "
+        "--url the controller engages only when its ~/engage service is called)",
+    )
+    p.add_argument(
+        "--leave-armed",
+        action="store_true",
+        help="~/disengage and the launcher's stop send the zero setpoint but do not disarm "
+        "(the controller's leave_armed parameter)",
+    )
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument(
         "--scenario",
@@ -81,24 +116,69 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="--sim with a scenario: write the run's metrics (sim_tests/metrics.py) here at stop",
     )
+    p.add_argument(
+        "--faults",
+        default=None,
+        help="--sim with a scenario: a YAML mapping of sim-time fault windows (the keys of "
+        "sim_tests.closed_loop.Faults: camera_blackout_s, telemetry_loss_s, "
+        "garbage_observations_s, planner_failure_s, pilot_mode_switch_at_s)",
+    )
 
 
-def _config(path: str | None) -> dict[str, Any]:
-    if path is None:
-        from importlib.resources import files
-
-        text = files("fishaware").joinpath("config/default.yaml")
-        import yaml
-
-        return dict(yaml.safe_load(text.read_text()) or {})
-    data = load_yaml(path)
-    if not isinstance(data, dict):
-        raise ConfigError(path, "", "a mapping of sections", data)
-    return data
+def _no_nodes(controller: ControllerNode | None) -> list[Node]:
+    return []
 
 
-def _section(data: dict[str, Any], name: str, cls: type[Any], source: str) -> Any:
-    return from_mapping(cls, data.get(name, {}), source, name)
+def _nothing() -> None:
+    return None
+
+
+@dataclass
+class Plant:
+    """A vehicle (and world) that someone else provides, as plain objects: the simulator's side.
+
+    Attributes:
+        settings: the settings the graph runs with (the simulator puts its scenario's rig,
+            vehicle body, mission and pen into them).
+        connect: opens the vehicle link, connected and with its telemetry flowing (called
+            after ``rclpy.init``); it is the controller's link.
+        nodes: extra nodes, given the controller node (None without one), e.g. the world's
+            ``/clock`` and fish.
+        close: called last, after the link is closed (the simulator stops and writes metrics).
+        use_sim_time: every node runs on ``/clock``.
+        engage_at_start: engage once the graph is up unless ``--no-engage-at-start``.
+    """
+
+    settings: Settings
+    connect: Callable[[], VehicleLink]
+    nodes: Callable[[ControllerNode | None], list[Node]] = _no_nodes
+    close: Callable[[], None] = _nothing
+    use_sim_time: bool = False
+    engage_at_start: bool = True
+
+
+def connect_link(
+    url: str,
+    cfg: MavlinkConfig,
+    clock: Callable[[], float] = time.time,
+    position_wait_s: float = 1.0,
+) -> VehicleLink:
+    """Connect to ``url`` and wait up to ``position_wait_s`` (wall) for a position estimate.
+
+    The link does not engage here. An engage picks GUIDED only when LOCAL_POSITION_NED has
+    arrived, and the streams are only requested once the first heartbeat is in: engaging at
+    once would race them and fly ALT_HOLD + MANUAL_CONTROL on a vehicle that has a position
+    estimate. ``clock``: the link's stamps and timeouts, on the ROS clock's timeline (system
+    time live, the simulator's sim time under ``--sim``), so odometry and images compare.
+    """
+    from bridge.mavlink.ardusub import ArduSubLink
+
+    link = ArduSubLink(url, cfg, clock=clock)
+    link.connect()
+    deadline = time.monotonic() + position_wait_s
+    while not link.telemetry.position_valid(link.now()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return link
 
 
 def _detector(spec: str | None) -> Any:
@@ -112,88 +192,6 @@ def _detector(spec: str | None) -> Any:
     if not attr:
         raise ValueError(f"--detector: expected FILE.onnx or module:factory, found {spec!r}")
     return getattr(importlib.import_module(module), attr)()
-
-
-def build_nodes(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
-    """The graph's nodes and the resources to close after it (links, servers)."""
-    from bridge.ros import nodes
-    from bridge.ros.perception_node import PerceptionNode
-    from bridge.ros.source import StereoSource
-    from estimation.config import EstimationConfig
-    from fishaware.mission import MissionConfig
-    from fishaware.rig import StereoRigConfig, VehicleBodyConfig
-    from perception.calibration import StereoCalibration
-    from perception.routes import RoutesConfig
-    from perception.runner import PerceptionConfig
-    from planner.config import PlannerConfig
-
-    src = args.config or "default config"
-    data = _config(args.config)
-    rig = _section(data, "rig", StereoRigConfig, src)
-    body = _section(data, "vehicle_body", VehicleBodyConfig, src)
-    planner_cfg = _section(data, "planner", PlannerConfig, src)
-    mission = _section(data, "mission", MissionConfig, src)
-    detector = _detector(args.detector)
-    sim, glue = None, None
-    if uses_sim_time(args):
-        # Loaded by name: bridge never imports sim_tests (import-linter), the CLI loads it.
-        glue = importlib.import_module("sim_tests.ros_sim")
-        scenario = glue.load(args.scenario)
-        rig, body, mission = scenario.rig, scenario.vehicle.body, scenario.mission
-        planner_cfg = glue.planner_config(scenario, planner_cfg)
-        sim = glue.SimWorld(
-            scenario, args.seed, fish=detector is None, tick_period_s=1.0 / PLANNER_RATE_HZ,
-            max_rate=args.rate,
-        )  # fmt: skip
-        if args.metrics_out is not None:
-            sim.metrics_out = args.metrics_out
-    elif args.metrics_out is not None:
-        raise ValueError("--metrics-out: needs --sim with a scenario")
-    planner = nodes.PlannerNode(planner_cfg, body, mission, PLANNER_RATE_HZ)
-    graph: list[Any] = [
-        nodes.FishTrackerNode(
-            _section(data, "estimation", EstimationConfig, src),
-            rig,
-            planner_cfg.standoff_body_lengths,
-        ),
-        planner,
-        nodes.AnnotatedImageNode(),
-    ]
-    calib = StereoCalibration.from_rig(rig)
-    direct = detector is not None and args.source is not None and not args.image_topics
-    if detector is not None:
-        # The runtime's perception stage: perception.route picks the depth route.
-        graph.append(
-            PerceptionNode(
-                detector, calib, _section(data, "perception", PerceptionConfig, src),
-                _section(data, "perception_routes", RoutesConfig, src),
-                source=args.source if direct else "", source_right=args.right or "",
-                source_fps=args.fps, source_loop=args.loop, config_source=src,
-            )
-        )  # fmt: skip
-    if args.source is not None and not direct:
-        recording = StereoSource(args.source, args.right, args.fps)
-        frames = _looped(recording, args.fps) if args.loop else iter(recording)
-        # On sim time the world publishes /clock; the source stamps frames with it.
-        graph.append(nodes.StereoSourceNode(frames, calib, args.fps, publish_clock=sim is None))
-    closers: list[Any] = []
-    link = None
-    if sim is not None and glue is not None:
-        graph.append(glue.SimFishNode(sim))
-        sim.progress, sim.complete = glue.progress_of(planner)
-        closers.append(sim.start())  # stopped after the link: it writes the metrics
-        link = _connect(sim.client_url, sim.now, position_wait_s=5.0)
-    elif args.sim:
-        ap = importlib.import_module("sim_tests.autopilot")
-        server = ap.start_sim_autopilot()
-        closers.append(server)
-        link = _connect(server.client_url)
-    elif args.url is not None:
-        link = _connect(args.url)
-    if link is not None:
-        closers.insert(0, link)
-        graph.append(nodes.MavlinkBridgeNode(link))
-    return graph, closers
 
 
 def _looped(recording: Any, fps: float) -> Any:
@@ -211,32 +209,155 @@ def _looped(recording: Any, fps: float) -> Any:
         offset_s += n / fps
 
 
-def uses_sim_time(args: argparse.Namespace) -> bool:
-    """Whether the graph runs on the simulator's ``/clock`` (``--sim`` with a scenario)."""
-    return bool(args.sim) and str(args.scenario).lower() != "none"
+def engage_at_start(args: argparse.Namespace, plant: Plant | None) -> bool:
+    """``--engage-at-start`` if given, else the plant's choice (the simulator: yes; live: no)."""
+    if args.engage_at_start is not None:
+        return bool(args.engage_at_start)
+    return plant is not None and plant.engage_at_start
 
 
-def _connect(url: str, clock: Any = time.time, position_wait_s: float = 1.0) -> Any:
-    """Connect, wait up to ``position_wait_s`` (wall) for a position estimate, engage.
+@dataclass
+class Graph:
+    """The running graph: its nodes, the controller (None without a vehicle) and its link."""
 
-    ``engage`` picks GUIDED only when LOCAL_POSITION_NED has arrived, and the streams are only
-    requested once the first heartbeat is in: engaging at once would race them and fly
-    ALT_HOLD + MANUAL_CONTROL on a vehicle that has a position estimate.
+    nodes: list[Node]
+    controller: ControllerNode | None
+    link: VehicleLink | None
+    plant: Plant | None = None
+    executor: Any = None
+    spin_error: BaseException | None = None
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _spin: threading.Thread | None = None
+
+    def start(self) -> None:
+        """Add the nodes to one ``GraphExecutor`` and spin it on a thread."""
+        from bridge.ros.executor import GraphExecutor
+
+        self.executor = GraphExecutor(num_threads=max(2, len(self.nodes)))
+        for node in self.nodes:
+            self.executor.add_node(node)
+
+        def _spin() -> None:  # executor.spin(), but ended by ``_stop`` (see ``drain``)
+            try:
+                while not self._stop.is_set():
+                    self.executor.spin_once(timeout_sec=0.1)
+            except BaseException as exc:  # a callback raised: the launcher stops and says so
+                self.spin_error = exc
+
+        self._spin = threading.Thread(target=_spin, name="ros-executor", daemon=True)
+        self._spin.start()
+
+    def alive(self) -> bool:
+        """Whether the executor's thread still runs (False: a callback raised out of it)."""
+        return self._spin is not None and self._spin.is_alive()
+
+    def hand_back(self) -> str | None:
+        """Disengage an engaged controller while the graph still spins; what it said, or None."""
+        if self.controller is None or not self.controller.engaged:
+            return None
+        _ok, message = self.controller.disengage("launcher stopping")
+        return message
+
+    def stop(self) -> list[BaseException]:
+        """Stop spinning, wait for the callbacks, shut the executor down; their errors."""
+        from bridge.ros.executor import drain
+
+        errors: list[BaseException] = [] if self.spin_error is None else [self.spin_error]
+        if self.executor is not None:
+            self._stop.set()
+            if self._spin is not None:
+                self._spin.join(timeout=5.0)
+            errors += [e for e in drain(self.executor) if e is not self.spin_error]
+            self.executor.shutdown(timeout_sec=5.0)
+        return errors
+
+    def close(self) -> None:
+        """Close the link, then the plant, then destroy the nodes (never raises)."""
+        steps: list[tuple[str, Callable[[], Any]]] = []
+        if self.link is not None:
+            steps.append((f"link {self.link.url}", self.link.close))
+        if self.plant is not None:
+            steps.append(("the simulator", self.plant.close))
+        steps += [(f"node {n.get_name()}", n.destroy_node) for n in self.nodes]
+        for what, fn in steps:
+            try:
+                fn()
+            except Exception as exc:
+                print(f"fishaware ros: closing {what}: {exc}", file=sys.stderr)
+
+
+def build_graph(args: argparse.Namespace, plant: Plant | None = None) -> Graph:
+    """The graph's nodes for ``args`` (rclpy initialised); with ``plant``, on its vehicle.
+
+    Raises:
+        ConfigError, ValueError, LinkError, FileNotFoundError: one sentence naming what is
+            wrong (a bad config file or value, an autopilot that does not answer).
     """
-    from bridge.mavlink.ardusub import ArduSubLink
+    from bridge.ros import nodes
+    from bridge.ros.controller_node import ControllerNode
+    from bridge.ros.perception_node import PerceptionNode
+    from bridge.ros.source import StereoSource
+    from bridge.settings import load_settings
+    from perception.calibration import StereoCalibration
 
-    # Stamps on the ROS clock's timeline (system time, or sim time under --sim with a
-    # scenario), so odometry and images compare; the link's timeouts count on it too.
-    link = ArduSubLink(url, clock=clock)
-    link.connect()
-    deadline = time.monotonic() + position_wait_s
-    while not link.telemetry.position_valid(link.now()) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    link.engage()
-    return link
+    if args.sim and plant is None:
+        raise ValueError(
+            "--sim: expected the fishaware CLI (`fishaware ros launch --sim`), which builds the "
+            "simulator; found bridge.ros.launch run on its own"
+        )
+    if plant is None and args.metrics_out is not None:
+        raise ValueError("--metrics-out: needs --sim with a scenario")
+    settings = plant.settings if plant is not None else load_settings(args.config)
+    src = args.config or "default config"
+    detector = _detector(args.detector)
+    graph = Graph([], None, None, plant)
+    try:
+        if plant is not None:
+            graph.link = plant.connect()
+        elif args.url is not None and not args.no_vehicle:
+            graph.link = connect_link(args.url, settings.mavlink)
+        if graph.link is not None:
+            graph.controller = ControllerNode(graph.link, settings, args.leave_armed)
+            graph.nodes.append(graph.controller)
+        graph.nodes.append(nodes.AnnotatedImageNode())
+        calib = StereoCalibration.from_rig(settings.rig)
+        direct = detector is not None and args.source is not None and not args.image_topics
+        if detector is not None:
+            # The runtime's perception stage: perception.route picks the depth route.
+            graph.nodes.append(
+                PerceptionNode(
+                    detector, calib, settings.perception, settings.perception_routes,
+                    source=args.source if direct else "", source_right=args.right or "",
+                    source_fps=args.fps, source_loop=args.loop, config_source=src,
+                )
+            )  # fmt: skip
+        if args.source is not None and not direct:
+            recording = StereoSource(args.source, args.right, args.fps)
+            frames = _looped(recording, args.fps) if args.loop else iter(recording)
+            # On sim time the world publishes /clock; the source stamps frames with it.
+            sim_time = plant is not None and plant.use_sim_time
+            graph.nodes.append(
+                nodes.StereoSourceNode(frames, calib, args.fps, publish_clock=not sim_time)
+            )
+        if plant is not None:
+            graph.nodes += plant.nodes(graph.controller)
+    except BaseException:
+        graph.close()
+        raise
+    return graph
 
 
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def block_stop_signals() -> set[int | signal.Signals]:
+    """Block SIGINT/SIGTERM in this thread and every thread it starts; the previous mask.
+
+    ``run`` does this before it starts anything; a caller that starts threads before calling
+    ``run`` (the simulator's imports under ``--sim``) calls it first, or a stop signal could be
+    delivered to one of those threads and become a KeyboardInterrupt instead of a clean stop.
+    """
+    return signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
 
 
 def wait_for_stop(duration_s: float | None, alive: Any, poll_s: float = 0.2) -> str:
@@ -265,94 +386,65 @@ def wait_for_stop(duration_s: float | None, alive: Any, poll_s: float = 0.2) -> 
             return "executor died"
 
 
-def drain(executor: Any, timeout_s: float = 5.0) -> list[BaseException]:
-    """Wait until a stopped executor's callbacks have finished; returns the errors they raised.
-
-    rclpy Jazzy's ``Executor.shutdown`` does not wait for outstanding callbacks (it tests
-    ``_is_shutdown`` right after setting it) and destroys its guard condition while the spin
-    loop may still be using it; a ``MultiThreadedExecutor`` may also hold handlers queued in
-    its thread pool. Shutting down or destroying nodes under them makes each fail with "cannot
-    use Destroyable because destruction was requested". So the launcher ends its own spin loop,
-    then waits here for the pool (``wait=True``), fetching each handler's exception, and only
-    then shuts the executor down and destroys the nodes.
-    """
-    pool = getattr(executor, "_executor", None)
-    if pool is not None:
-        done = threading.Event()
-
-        def _wait() -> None:
-            pool.shutdown(wait=True)
-            done.set()
-
-        waiter = threading.Thread(target=_wait)
-        waiter.start()
-        done.wait(timeout_s)
-    errors: list[BaseException] = []
-    for task in list(getattr(executor, "_futures", [])):
-        if task.done():
-            exc = task.exception()
-            if exc is not None:
-                errors.append(exc)
-    return errors
-
-
-def run(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace, plant: Plant | None = None) -> int:
     """Start the graph and spin until one Ctrl-C/SIGTERM (or ``--duration``).
 
+    ``plant``: the simulator's side under ``--sim`` (``sim_tests.ros_sim.run`` builds it).
     Returns 0 on a requested stop, 1 when the executor died (a callback raised), 2 on bad
-    configuration or start-up failure.
+    configuration or start-up failure (a failed ``--engage-at-start`` included).
     """
     import rclpy
-    from rclpy.executors import MultiThreadedExecutor
+
+    from bridge.mavlink.link import LinkError
 
     # Block the stop signals before rclpy, DDS, the executor or the simulator start threads:
     # every thread inherits the mask, and only ``wait_for_stop`` takes them.
-    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
-    # Under --sim with a scenario every node of the graph runs on the world's /clock.
-    ros_args = ["--ros-args", "-p", "use_sim_time:=true"] if uses_sim_time(args) else None
+    old_mask = block_stop_signals()
+    # On the simulator's clock every node of the graph runs with use_sim_time.
+    sim_time = plant is not None and plant.use_sim_time
+    ros_args = ["--ros-args", "-p", "use_sim_time:=true"] if sim_time else None
     rclpy.init(args=ros_args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    graph: list[Any] = []
-    closers: list[Any] = []
+    graph: Graph | None = None
     code = 0
     try:
-        graph, closers = build_nodes(args)
-        executor = MultiThreadedExecutor(num_threads=max(2, len(graph)))
-        for node in graph:
-            executor.add_node(node)
-        stop = threading.Event()
-
-        def _spin() -> None:  # executor.spin(), but ended by ``stop`` (see ``drain``)
-            while not stop.is_set():
-                executor.spin_once(timeout_sec=0.1)
-
-        spin = threading.Thread(target=_spin, name="ros-executor", daemon=True)
-        spin.start()
-        names = ", ".join(n.get_name() for n in graph)
+        graph = build_graph(args, plant)
+        graph.start()
+        names = ", ".join(n.get_name() for n in graph.nodes)
         print(f"fishaware ros: running {names}; Ctrl-C stops", flush=True)
-        why = wait_for_stop(args.duration, spin.is_alive)
+        if graph.controller is not None:
+            if engage_at_start(args, plant):
+                ok, message = graph.controller.engage()
+                print(f"fishaware ros: {message}", flush=True)
+                if not ok:
+                    raise LinkError(message)
+            else:
+                name = graph.controller.get_fully_qualified_name()
+                print(
+                    f"fishaware ros: connected, not engaged: call {name}/engage "
+                    "(std_srvs/srv/Trigger) to arm and take the vehicle",
+                    flush=True,
+                )
+        why = wait_for_stop(args.duration, graph.alive)
         print(f"fishaware ros: stopping ({why})", flush=True)
         if why == "executor died":
             code = 1
-        stop.set()
-        spin.join(timeout=5.0)
-        for exc in drain(executor):
+        handed = graph.hand_back()
+        if handed is not None:
+            print(f"fishaware ros: {handed}", flush=True)
+        for exc in graph.stop():
             print(f"fishaware ros: a callback failed: {exc!r}", file=sys.stderr)
             code = 1
-        executor.shutdown(timeout_sec=5.0)
-    except (ConfigError, ValueError, RuntimeError, FileNotFoundError) as exc:
+    except (ConfigError, ValueError, RuntimeError, FileNotFoundError, LinkError) as exc:
         print(f"fishaware ros: {exc}", file=sys.stderr)
         code = 2
+        if graph is not None:
+            graph.hand_back()
+            graph.stop()
     finally:
-        for c in closers:  # the link first: it stops the vehicle, then closes
-            for method in ("stop", "close"):
-                fn = getattr(c, method, None)
-                if fn is not None:
-                    try:
-                        fn()
-                    except Exception as exc:
-                        print(f"fishaware ros: closing {c!r}: {exc}", file=sys.stderr)
-        for node in graph:
-            node.destroy_node()
+        if graph is not None:
+            graph.close()
+        elif plant is not None:
+            plant.close()
         if rclpy.ok():  # type: ignore[attr-defined]
             rclpy.shutdown()
         signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)

@@ -57,7 +57,7 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
 
     def _on_diag(msg):
         for st in msg.status:
-            if st.name == "fishaware/fish_tracker":
+            if st.name == "fishaware/controller":
                 tracker_diag.append({kv.key: kv.value for kv in st.values})
 
     node.create_subscription(DiagnosticArray, common.DIAGNOSTICS, _on_diag, common.STATE_QOS)
@@ -160,11 +160,15 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
     # Fish: world ENU, at the measured range ahead of the camera. The camera is where the
     # vehicle was at the fish cloud's stamp (the vehicle keeps moving after the last image).
     assert got["fish"] and got["markers"]
-    last = convert.tracks_from_fish_cloud(got["fish"][-1])
-    assert got["fish"][-1].header.frame_id == "odom" and len(last) >= 1
-    # The cloud is predicted to the tracker's clock when it was published; take the nearest
-    # track back to the last observation's stamp with its own velocity and compare there.
+    assert {m.header.frame_id for m in got["fish"]} == {"odom"}
+    # The controller publishes the fish every tick (10 Hz), predicted to the tick; once the
+    # images stop, the tracks coast and are dropped. Take the first cloud after the last
+    # observation, and the nearest track back to that observation's stamp with its own
+    # velocity, and compare there.
     last_obs = max((o for o in obs if len(o)), key=lambda o: o.stamp_s)
+    clouds = [convert.tracks_from_fish_cloud(m) for m in got["fish"]]
+    last = min((c for c in clouds if c.stamp_s >= last_obs.stamp_s), key=lambda c: c.stamp_s)
+    assert len(last) >= 1
     obs_rng_m = float(np.linalg.norm(last_obs.position_m[0]))
     at = min(got["odom"], key=lambda m: abs(convert.stamp_to_s(m.header.stamp) - last_obs.stamp_s))
     at_state = convert.vehicle_state_from_odometry(at)
@@ -180,7 +184,7 @@ def test_graph_answers_stereo_images_with_fish_odometry_and_commands(graph):
     assert abs(rng_m - obs_rng_m) < 0.2  # CV filter on a fish accelerating towards a moving camera
     assert got["markers"][-1].markers[-1].header.frame_id == "odom"
 
-    # Commands: TwistStamped in base_link, within the planner's speed limits.
+    # Commands: TwistStamped in base_link (what the link sent), within the speed limits.
     cmd = got["cmd"][-1]
     assert cmd.header.frame_id == "base_link"
     speed = np.hypot(cmd.twist.linear.x, cmd.twist.linear.y)

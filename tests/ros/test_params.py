@@ -1,10 +1,10 @@
 """Run-time parameters across processes: the standard parameter services of a running graph.
 
-The graph (tracker, planner, annotated image; no vehicle link) runs in its own process. The
-test client plays the vehicle and the perception: it publishes odometry (the vehicle holds
-still, 5 m deep, facing north) and one fish 1.5 m ahead of the camera, then talks to the
-planner through ``/planner/set_parameters`` and ``/planner/get_parameters`` like
-``ros2 param set`` does.
+The graph (controller, annotated image) flies the bare simulated ArduSub (``--sim --scenario
+none``: a vehicle holding 5 m deep, wall clock) in its own process. The test client plays the
+perception: it publishes one fish 1.5 m ahead of the camera, then talks to the controller
+through ``/controller/set_parameters`` and ``/controller/get_parameters`` like ``ros2 param
+set`` does.
 """
 
 import numpy as np
@@ -24,7 +24,7 @@ def graph(tmp_path_factory):
         tmp_path_factory.mktemp("ros_params") / "cfg.yaml",
         mission={"kind": "hold", "duration_s": 600.0},
     )
-    proc = start_launch("--config", str(cfg), "--duration", "120")
+    proc = start_launch("--sim", "--scenario", "none", "--config", str(cfg), "--duration", "120")
     yield proc
     code, _took_s, out = stop_launch(proc)
     print(out[-2000:])
@@ -32,12 +32,11 @@ def graph(tmp_path_factory):
 
 
 class _Client:
-    """Vehicle + perception stand-in and a parameter client for the planner."""
+    """Perception stand-in and a parameter client for the controller."""
 
     def __init__(self):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from nav_msgs.msg import Odometry
         from rcl_interfaces.srv import GetParameters, SetParameters
         from rclpy.node import Node
         from sensor_msgs.msg import PointCloud2
@@ -54,32 +53,13 @@ class _Client:
         self.node.create_subscription(
             DiagnosticArray, common.DIAGNOSTICS, self._on_diag, common.STATE_QOS
         )
-        self._odom = self.node.create_publisher(Odometry, common.ODOMETRY, common.STATE_QOS)
         self._obs = self.node.create_publisher(PointCloud2, common.OBSERVATIONS, common.STATE_QOS)
-        self.set_client = self.node.create_client(SetParameters, "/planner/set_parameters")
-        self.get_client = self.node.create_client(GetParameters, "/planner/get_parameters")
-        self.node.create_timer(0.05, self._publish_odometry)
+        self.set_client = self.node.create_client(SetParameters, "/controller/set_parameters")
+        self.get_client = self.node.create_client(GetParameters, "/controller/get_parameters")
         self.node.create_timer(0.1, self._publish_fish)
 
     def _now_s(self):
         return self.node.get_clock().now().nanoseconds * 1e-9
-
-    def _state(self, stamp_s):
-        from fishaware.frames import Frame
-        from fishaware.pose import Pose
-        from fishaware.types import VehicleState
-
-        pose = Pose.from_rpy(0.0, 0.0, 0.0, [0.0, 0.0, 5.0], Frame.WORLD_NED, Frame.BODY_FRD)
-        return VehicleState(stamp_s, pose, np.zeros(3), 0.0, True, "GUIDED", True)
-
-    def _publish_odometry(self):
-        from nav_msgs.msg import Odometry
-
-        from bridge.ros import convert
-        from bridge.ros.messages import fill_message
-
-        msg = fill_message(Odometry(), convert.odometry(self._state(self._now_s())))
-        self._odom.publish(msg)
 
     def _publish_fish(self):
         from sensor_msgs.msg import PointCloud2
@@ -100,7 +80,7 @@ class _Client:
 
     def _on_diag(self, msg):
         for status in msg.status:
-            if status.name == "fishaware/planner":
+            if status.name == "fishaware/controller":
                 self.planner_diag.append({kv.key: kv.value for kv in status.values})
 
     def call(self, client, request, timeout_s=10.0):
@@ -110,7 +90,7 @@ class _Client:
         return future.result()
 
     def set(self, **values):
-        """SetParameters on the planner; returns [(successful, reason)] in order."""
+        """SetParameters on the controller; returns [(successful, reason)] in order."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
@@ -149,7 +129,7 @@ class _Client:
 def test_k_bl_changes_through_the_parameter_service_and_bad_values_are_refused(graph):
     c = _Client()
     try:
-        # The graph is up when the planner answers and reports plans and markers arrive.
+        # The graph is up when the controller answers and reports plans and markers arrive.
         assert wait_for(c.node, lambda: len(c.markers) > 3 and len(c.planner_diag) > 1, 60), (
             "no markers / planner diagnostics from the graph"
         )
@@ -158,7 +138,7 @@ def test_k_bl_changes_through_the_parameter_service_and_bad_values_are_refused(g
         assert k_markers_before == pytest.approx(3.8, rel=1e-6)
 
         # Valid: k_BL 3.8 -> 6.0 is accepted, read back, and the planner plans with it; the
-        # tracker (another node) draws the standoff with it.
+        # markers' standoff is drawn with it from the next tick.
         assert c.set(standoff_body_lengths=6.0) == [(True, "")]
         assert c.get("standoff_body_lengths") == [6.0]
         n = len(c.planner_diag)
@@ -190,18 +170,9 @@ def test_k_bl_changes_through_the_parameter_service_and_bad_values_are_refused(g
         assert wait_for(c.node, lambda: len(c.planner_diag) > n + 1, 10)
         assert float(c.planner_diag[-1]["k_BL"]) == 6.0
         assert c.marker_k_bl() == pytest.approx(6.0, rel=1e-6)
-
-        # A tracker that starts after the change (here in this process) asks the planner.
-        from bridge.ros.nodes import FishTrackerNode
-        from estimation.config import EstimationConfig
-        from fishaware.rig import StereoRigConfig
-
-        late = FishTrackerNode(EstimationConfig(), StereoRigConfig(), 3.8, name="late_tracker")
-        try:
-            assert wait_for(late, lambda: late.standoff_body_lengths == 6.0, 10)
-            print(f"late tracker: k_BL {late.standoff_body_lengths} from {late.planner_k_source}")
-            assert late.planner_k_source == "planner get_parameters"
-        finally:
-            late.destroy_node()
+        # The other sections are declared too, read-only.
+        assert c.get("estimation.tracker.gate_probability", "runtime.rate_hz")[1] == 10.0
+        [(ok, reason)] = c.set(**{"runtime.rate_hz": 20.0})
+        assert not ok and "read-only" in reason.lower()
     finally:
         c.close()

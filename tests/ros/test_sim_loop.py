@@ -2,14 +2,14 @@
 
 ``fishaware ros launch --sim --scenario SHORT`` runs in its own process: the scenario's world
 and the simulated ArduSub step on sim time there (``/clock``, every node on ``use_sim_time``,
-the world held at each planner tick until its command arrived), the observation model's fish
-reach the graph on the perception node's topic, and the fish tracker, planner and MAVLink
-bridge nodes fly the mission. The test client, on sim time too, watches the topics until the
-planner reports the mission complete, sends one SIGINT and reads the metrics the launcher
-wrote. The bounds are those of the SIL suite (``sim_tests/test_sil.py``), counted in sim time:
-command rate >= 9.0 Hz with no gap over 0.6 s, task progress >= 0.95, hull-to-fish clearance
->= 1.0 BL. Wall-clock figures (how long the run took, command arrivals) are printed, not
-asserted: the lockstep makes a loaded host run slower, not worse.
+the world held at each controller tick until its status arrived), the observation model's fish
+reach the graph on the perception node's topic, and the controller node (the runtime's control
+core and the MAVLink link) flies the mission. The test client, on sim time too, watches the
+topics until the controller reports the mission complete, sends one SIGINT and reads the
+metrics the launcher wrote. The bounds are those of the SIL suite (``sim_tests/test_sil.py``),
+counted in sim time: command rate >= 9.0 Hz with no gap over 0.6 s, task progress >= 0.95,
+hull-to-fish clearance >= 1.0 BL. Wall-clock figures (how long the run took, command
+arrivals) are printed, not asserted: the lockstep makes a loaded host run slower, not worse.
 """
 
 import json
@@ -59,7 +59,7 @@ def test_sim_graph_flies_a_short_transect_within_the_sil_bounds(tmp_path):
             values = {kv.key: kv.value for kv in st.values}
             if "work_ms" in values:
                 work[st.name.split("/")[-1]] = f"{values['rate_hz']} Hz, {values['work_ms']} ms"
-            if st.name == "fishaware/planner" and "progress" in values:
+            if st.name == "fishaware/controller" and "progress" in values:
                 progress[0] = float(values["progress"])
 
     def _on_obs(msg):
@@ -118,7 +118,7 @@ def test_sim_graph_flies_a_short_transect_within_the_sil_bounds(tmp_path):
     assert ros["error"] is None
     # Time was the world's: /clock reached the client and ran the length of the mission.
     assert clock_s and clock_s[-1] >= 0.9 * ros["sim_s"] - 2.0
-    # The SIL suite's bounds, in sim time (the commands' stamps: the planner's ticks).
+    # The SIL suite's bounds, in sim time (the commands' stamps: the controller's ticks).
     assert ros["command_rate_hz"] >= 9.0 and client_rate >= 9.0
     assert ros["max_command_gap_s"] <= 0.6 and client_gap <= 0.6
     assert m["mission_complete"] and m["task_progress"] >= 0.95
@@ -129,12 +129,13 @@ def test_sim_graph_flies_a_short_transect_within_the_sil_bounds(tmp_path):
     assert {o[0] for o in obs} == {convert.CAMERA_FRAME}
     assert np.median(lag) < 0.1 and lag.min() > -0.05  # the client's clock is /clock too
     assert max(tracks) >= 1 and sum(o[2] for o in obs) > 0
-    assert ros["end_mode"] == "GUIDED" and ros["end_armed"]
+    # The launcher's stop handed the vehicle back: zero setpoint, disarmed, still in GUIDED.
+    assert ros["end_mode"] == "GUIDED" and not ros["end_armed"]
 
 
 @pytest.mark.parametrize(("lead_ticks", "held_s"), [(1, 0.18), (0, 0.1)])
 def test_sim_world_holds_sim_time_at_the_gate_until_the_command_or_the_timeout(lead_ticks, held_s):
-    """The lockstep gate in isolation: no graph, commands handed to ``on_command`` directly."""
+    """The lockstep gate in isolation: no graph, ticks handed to ``on_tick`` directly."""
     from sim_tests.ros_sim import SimWorld, load
 
     sim = SimWorld(
@@ -144,11 +145,11 @@ def test_sim_world_holds_sim_time_at_the_gate_until_the_command_or_the_timeout(l
     sim.publish_clock = clock_ns.append
     sim.start()
     try:
-        sim.on_command(0.0)  # the tick at 0 answered: the world may not pass the gate
+        sim.on_tick(0.0)  # the tick at 0 reported: the world may not pass the gate
         time.sleep(0.6)
         assert sim.now() == pytest.approx(held_s, abs=1e-12)
         assert sim.lockstep_overruns == 0
-        sim.on_command(0.1 + 1e-4)  # the tick at 0.1 answered (stamped a little late)
+        sim.on_tick(0.1 + 1e-4)  # the tick at 0.1 reported (stamped a little late)
         time.sleep(0.5)
         assert sim.now() == pytest.approx(held_s + 0.1, abs=1e-12)
         time.sleep(0.9)  # no command for over lockstep_timeout_s: one overrun, then free
