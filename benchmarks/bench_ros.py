@@ -9,9 +9,10 @@ goes through:
   association, in-box segmentation, NCC refinement, triangulation), the runtime's tick
   (``bridge.runtime.Runtime.step``: pose history, tracker, forecast, MPC, supervisor, MAVLink to
   the simulated ArduSub), and both in one thread;
-- the ROS graph: ``fishaware ros launch --sim`` in its own process (perception, fish_tracker,
-  planner, mavlink_bridge, annotated_image in one multi-threaded executor), fed full-resolution
-  image pairs over DDS by this script at a fixed rate;
+- the ROS graph: ``fishaware ros launch --sim`` in its own process (perception, controller,
+  annotated_image in one multi-threaded executor; the controller node runs the same runtime
+  tick and owns the MAVLink link), fed full-resolution image pairs over DDS by this script at a
+  fixed rate;
 - the same graph with the perception node reading a recording of the pair itself
   (``--source FOLDER --fps R --loop``: four BMP copies, read, decoded and perceived in the
   graph's process, no image over DDS); its latency is from the frame's stamp (taken when it
@@ -24,10 +25,10 @@ the network.
 
 Per ROS node: output rate (messages received here per second of streaming), processing time
 per output (the node's own ``/diagnostics`` ``work_ms``), and latency (wall clock, one host):
-perception = observation received - image stamp; fish_tracker = fish cloud received -
-observations received; planner = first command received after the fish cloud - fish cloud
-received (the planner ticks at 10 Hz); graph = that command - image stamp. Rates are messages per
-second between the first and last received while streaming.
+perception = observation received - image stamp; controller = first command received after
+the observations - observations received (the controller ticks at 10 Hz); graph = that command
+- image stamp. Rates are messages per second between the first and last received while
+streaming (the controller's: its commands; its odometry on its own row).
 
 Run: ``.venv/bin/python benchmarks/bench_ros.py [--model 640|320|none] [--seconds 12]``
 (about 1-2 minutes; the machine's cores are shared, so read the ratios).
@@ -367,27 +368,22 @@ def _ros_rows(rate, seconds, sent, got, diag) -> dict[str, Any]:
     if sent is not None:
         sent_set = {round(s, 6) for s in sent}
         obs = [o for o in obs if round(o[1], 6) in sent_set]
-    fish_t = [f[0] for f in fish]
     cmd_t = [x[0] for x in cmd]
-    lat: dict[str, list[float]] = {"perception": [], "fish_tracker": [], "planner": [], "graph": []}
+    lat: dict[str, list[float]] = {"perception": [], "controller": [], "graph": []}
     for t_obs, stamp in obs:
         lat["perception"].append(t_obs - stamp)
-        t_fish = _after(fish_t, t_obs)
-        if t_fish is None:
-            continue
-        lat["fish_tracker"].append(t_fish - t_obs)
-        t_cmd = _after(cmd_t, t_fish)
+        t_cmd = _after(cmd_t, t_obs)
         if t_cmd is not None:
-            lat["planner"].append(t_cmd - t_fish)
+            lat["controller"].append(t_cmd - t_obs)
             lat["graph"].append(t_cmd - stamp)
     return {
         "input_hz": rate,
         "pairs": len(sent) if sent is not None else len(obs),
         "rates": {
             "perception": _rate_hz([o[0] for o in obs]),
-            "fish_tracker": _rate_hz(fish_t),
-            "planner": _rate_hz(cmd_t),
-            "mavlink_bridge": _rate_hz([x[0] for x in got["odom"]]),
+            "controller": _rate_hz(cmd_t),
+            "odometry": _rate_hz([x[0] for x in got["odom"]]),
+            "fish": _rate_hz([f[0] for f in fish]),
         },
         "lat": {k: _stats_ms(v) for k, v in lat.items()},
         "work": {k: diag.get(k, {}).get("work_ms", "nan") for k in lat},
@@ -398,12 +394,13 @@ def _ros_rows(rate, seconds, sent, got, diag) -> dict[str, Any]:
 def _print_graph(row: dict[str, Any], title: str, perception: str, graph: str) -> None:
     """One graph run's rows: rate, work and latency per node, then end to end."""
     print(title)
-    for node in ("perception", "fish_tracker", "planner"):
+    for node in ("perception", "controller"):
         med, p90 = row["lat"][node]
         label = perception if node == "perception" else node
         print(f"  {label:56s} {row['rates'][node]:8.2f} {float(row['work'][node]):8.1f} "
               f"{med:10.1f} / {p90:8.1f}")  # fmt: skip
-    print(f"  {'mavlink_bridge (odometry)':56s} {row['rates']['mavlink_bridge']:8.2f}")
+    print(f"  {'controller (odometry, fish)':56s} {row['rates']['odometry']:8.2f} "
+          f"{row['rates']['fish']:8.2f}")  # fmt: skip
     med, p90 = row["lat"]["graph"]
     print(f"  {graph:56s} {row['rates']['perception']:8.2f} {'':8s} {med:10.1f} / {p90:8.1f}")
 
