@@ -27,3 +27,30 @@ class RuntimeConfig:
     max_frame_wait_s: float = spec(
         0.5, 0.0, 5.0, "longest a frame waits for telemetry that brackets its stamp, s"
     )
+    max_excursion_m: float = spec(
+        5.0,
+        0.0,
+        1000.0,
+        "farthest the vehicle may go from its mission reference (yielding, backing away or "
+        "planning around fish): past it, a command farther out becomes a hold over ground, m "
+        "(0: no bound; the net keep-out of the planner's pen always applies)",
+    )
+    stall_timeout_s: float = spec(
+        60.0,
+        0.0,
+        3600.0,
+        "a mission flown this long without advancing stall_min_progress has stalled, s "
+        "(0: never); pauses for a pilot or a fault restart the window",
+    )
+    stall_min_progress: float = spec(
+        0.01, 0.0, 1.0, "the least advance, as a fraction of the mission, that is progress"
+    )
+    on_stall: Literal["warn", "hold", "end"] = spec(
+        "hold",
+        doc="what a stall does: warn (say so, keep flying), hold (hold over ground, armed, "
+        "until a pilot takes over or the run is ended) or end (fishaware run ends, exit 1)",
+    )
+    fallback_warn_fraction: float = spec(
+        0.2, 0.0, 1.0, "warn when more than this fraction of planning ticks fall back"
+    )
+    fallback_window_s: float = spec(10.0, 0.5, 3600.0, "window of the fallback fraction, s")

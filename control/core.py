@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from control.config import RuntimeConfig
+from control.excursion import excursion_m, outward_reason
+from control.progress import FallbackRate, Stall, StallMonitor
 from control.supervisor import RuntimeMode, Supervisor, Verdict
 from control.velocity_loop import DriftObserver, compensate
 from estimation import FishTracker, PoseHistory, predict
@@ -46,6 +48,7 @@ from fishaware.types import (
     CommandKind,
     FishObservations,
     FishTracks,
+    MissionReference,
     VehicleState,
     VelocityCommand,
 )
@@ -88,6 +91,13 @@ class Decision:
         perception_latency_s: ``now_s`` minus the newest frame's stamp (NaN: no frame).
         progress: mission progress, 0..1.
         complete: the mission is complete.
+        excursion_m: distance from the vehicle to the mission reference's first point, m (NaN:
+            not flying a mission this tick).
+        stalled: the mission's stall, while one is in force (``runtime.stall_timeout_s``).
+        fallback_fraction: planning ticks that fell back in the last
+            ``runtime.fallback_window_s``, 0..1 (NaN: no planning yet).
+        warning: one line while the fallback fraction is over ``runtime.fallback_warn_fraction``
+            ("" otherwise).
     """
 
     now_s: float
@@ -102,6 +112,10 @@ class Decision:
     perception_latency_s: float
     progress: float
     complete: bool
+    excursion_m: float = float("nan")
+    stalled: Stall | None = None
+    fallback_fraction: float = float("nan")
+    warning: str = ""
 
     @property
     def send(self) -> bool:
@@ -118,6 +132,12 @@ class ControlCounters:
     frames_without_pose: int = 0
     planner_fallbacks: int = 0
     kinds: dict[str, int] = field(default_factory=dict)
+
+
+#: Modes in which the controller flies the mission (the stall and fallback clocks run).
+_FLYING = (RuntimeMode.ACTIVE, RuntimeMode.PLANNER_FALLBACK)
+#: Command kinds that may move the vehicle away from its reference (bounded by max_excursion_m).
+_BOUNDED = (CommandKind.PLAN, CommandKind.YIELD, CommandKind.BACK_AWAY)
 
 
 class Controller:
@@ -151,6 +171,9 @@ class Controller:
         self.poses = poses if poses is not None else PoseHistory()
         self.drift = DriftObserver(cfg.velocity_loop)
         self.counters = ControlCounters()
+        self.stall_monitor = StallMonitor(cfg.stall_timeout_s, cfg.stall_min_progress)
+        self.fallback_rate = FallbackRate(cfg.fallback_warn_fraction, cfg.fallback_window_s)
+        self.max_excursion_seen_m = 0.0
         self.mission: MissionTracker | None = None
         self.tracks: FishTracks = FishTracks.empty(0.0)
         self.last_observation_s: float | None = None
@@ -208,6 +231,7 @@ class Controller:
             latency = now_s - obs.stamp_s
         self.tracks = self.tracker.tracks_at(now_s)
         plan: PlanResult | None = None
+        reference: MissionReference | None = None
         progress = 0.0 if self.mission is None else self.mission.progress()
         complete = False
         if state is not None and self.engaged:
@@ -226,15 +250,27 @@ class Controller:
         verdict = self.supervisor.decide(
             now_s, raw, self.last_observation_s, plan is None or plan.ok, complete
         )
-        kind, cmd = self._command(verdict, plan, now_s, state)
+        excursion = float("nan")
+        if state is not None and reference is not None:
+            excursion = excursion_m(state.position_m, reference.position_m[0])
+            self.max_excursion_seen_m = max(self.max_excursion_seen_m, excursion)
+        kind, cmd, reason = self._command(verdict, plan, now_s, state, reference)
         self._proposed = cmd if kind != CommandKind.STOP else None
         self.counters.kinds[kind.value] = self.counters.kinds.get(kind.value, 0) + 1
+        # flying the mission: engaged, planning, not complete, not paused for a pilot or fault
+        flying = plan is not None and not complete and verdict.mode in _FLYING
+        stall = self.stall_monitor.update(now_s, progress, flying, kind, excursion)
+        fraction = float("nan")
+        if flying and plan is not None:
+            fraction = self.fallback_rate.update(now_s, None if plan.ok else plan.status.value)
+        else:
+            self.fallback_rate.reset()
         return Decision(
             now_s,
             kind,
             cmd,
             verdict.mode,
-            verdict.reason,
+            reason,
             plan,
             state,
             len(self.tracks),
@@ -242,18 +278,49 @@ class Controller:
             latency,
             progress,
             complete,
+            excursion,
+            stall,
+            fraction,
+            self.fallback_rate.describe(),
         )
 
     def _command(
-        self, v: Verdict, plan: PlanResult | None, now_s: float, state: VehicleState | None
-    ) -> tuple[CommandKind, VelocityCommand | None]:
-        """The kind and setpoint of this tick from the supervisor's verdict and the plan."""
+        self,
+        v: Verdict,
+        plan: PlanResult | None,
+        now_s: float,
+        state: VehicleState | None,
+        reference: MissionReference | None,
+    ) -> tuple[CommandKind, VelocityCommand | None, str]:
+        """The kind, setpoint and reason of this tick from the supervisor's verdict and the plan.
+
+        Before the setpoint is shaped: a stall with ``on_stall: hold`` holds, and a command that
+        would take the vehicle past ``max_excursion_m`` from the reference or past the net
+        keep-out holds instead (``control.excursion``); both holds cancel the drift.
+        """
         if v.send_stop_once:
-            return CommandKind.STOP, VelocityCommand.stop(now_s, "stop")
+            return CommandKind.STOP, VelocityCommand.stop(now_s, "stop"), v.reason
         if not v.send or plan is None or state is None:
-            return CommandKind.NONE, None
-        kind, cmd = plan.kind, plan.command
-        if kind == CommandKind.PLAN:
+            return CommandKind.NONE, None, v.reason
+        kind, cmd, reason = plan.kind, plan.command, v.reason
+        why = None
+        stall = self.stall_monitor.stall
+        if stall is not None and self.cfg.on_stall == "hold" and v.mode in _FLYING:
+            why = f"holding for the pilot: the mission stalled at {stall.at_s:.1f} s"
+        elif reference is not None and kind in _BOUNDED:
+            out = outward_reason(
+                state.position_m,
+                cmd.velocity_m_s,
+                reference.position_m[0],
+                self.cfg.max_excursion_m,
+                self.planner.cfg,
+                self.planner.r_vehicle_m,
+            )
+            why = None if out is None else f"{kind.value} refused, holding: {out}"
+        if why is not None:
+            kind, reason = CommandKind.HOLD, why
+            cmd = self.drift.setpoint(VelocityCommand.stop(now_s, "hold"))
+        elif kind == CommandKind.PLAN:
             cmd = compensate(cmd, plan.controls[0], state, self.cfg.velocity_loop)
         elif kind == CommandKind.YIELD:
             # the creep is a velocity over ground: the setpoint cancels the estimated drift (a
@@ -269,7 +336,7 @@ class Controller:
             )
             if v.command_scale <= 0.0:
                 kind = CommandKind.HOLD
-        return kind, cmd
+        return kind, cmd, reason
 
     # -------------------------------------------------------------------------- estimate
     def _estimate(self, state: VehicleState, now_s: float) -> VehicleState:
