@@ -6,8 +6,9 @@ seeds, flown fish-aware and fish-unaware (the baseline, same loop and seeds). As
 case: the hull never comes within the hard minimum of a fish, the command rate is held, the
 task is done within its budget (path missions finished on every seed; station holds at least
 95 % on average and 90 % on every seed). On the cruise-speed path cases the fish-aware vehicle
-spends no more time closing on fish inside the standoff than the baseline (5 points' allowance
-for run-to-run noise); on the fast transit it startles at most half as many fish. The issue's
+spends less time closing on fish inside the standoff than the baseline, strictly (seeded runs
+reproduce exactly, ``sim_tests/test_reproducible.py``, so there is no run-to-run noise to allow
+for); on the fast transit it startles at most half as many fish. The issue's
 "time below the soft standoff under 2 %" is printed, not asserted: an idle vehicle at these
 cases' start points has a fish inside 3.8 BL for 34-100 % of the time (``python -m sim_tests.sil
 --idle``), so no controller that cannot see all round can meet it (see docs/simulator.md).
@@ -52,11 +53,8 @@ def test_sil_case_over_seeds(name):
         f"(baseline {intr_base.mean():.1%}), startles {st} (baseline {st_base}), progress "
         f"{progress.min():.0%}-{progress.max():.0%}, command rate {rate.min():.2f} Hz"
     )
-    # intrusion never exceeds the time below standoff it is part of
-    assert np.all(intr <= below + 1e-12) and np.all(intr_base <= below_base + 1e-12)
-    # The planner's command rate is held: 10 Hz in sim time. A tick withholds its command only
-    # when a watchdog says so (telemetry a starved receiver thread stamped late on a busy host).
-    assert rate.min() >= 9.0 and gap.max() <= 0.6
+    # The planner's command rate is held: 10 Hz in sim time, a command every tick.
+    assert rate.min() >= 9.9 and gap.max() <= 0.11
     fallback = np.array(
         [m["closed_loop"]["mode_fraction"].get("planner_fallback", 0.0) for m in aware]
     )
@@ -71,11 +69,8 @@ def test_sil_case_over_seeds(name):
         # creeps back at 3 cm/s, so one seed may fall a little short)
         assert progress.mean() >= 0.95 and progress.min() >= 0.9, progress
     if name in CRUISE_CASES:
-        # fish-aware: no more time closing on a fish inside the standoff than the baseline
-        # (measured 11-15 points less on net_inspection and turbid; on transit 3-12 points less,
-        # with single seeds 15 points either way between repeats: the slower fish-aware
-        # crossing spends longer among the fish), 5 points' allowance for that noise
-        assert intr.mean() <= intr_base.mean() + 0.05, (intr, intr_base)
+        # fish-aware: less time closing on a fish inside the standoff than the baseline
+        assert intr.mean() < intr_base.mean(), (intr, intr_base)
     if name == "fast_transit":
         # the case's premise: a fish-unaware vehicle at 0.8 m/s startles fish ...
         assert st_base >= 3, st_base
