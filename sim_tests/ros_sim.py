@@ -58,7 +58,7 @@ from sensor_msgs.msg import PointCloud2
 from bridge.mavlink.link import VehicleLink
 from bridge.ros import common, convert
 from bridge.ros.controller_node import ControllerNode
-from bridge.ros.launch import Plant, connect_link
+from bridge.ros.graph import Plant, connect_link
 from bridge.ros.messages import fill_message
 from bridge.runtime import TickReport
 from bridge.settings import Settings, load_settings
