@@ -240,8 +240,17 @@ class MissionTracker:
         )
 
     def _heading_fallback(self, position_m: FloatArray) -> float:
+        """The heading where the path ahead is vertical (a vertical segment has none).
+
+        Toward the path's end when it lies well off to the side (more than the station
+        tolerance), else the heading the mission started with: on a descent the vehicle's own
+        centimetres off the vertical line must not swing it round (they did: a pure 2.5 m
+        descent ended 95-133 deg off its start heading).
+        """
         end = self.path[-1] - position_m
-        return float(np.arctan2(end[1], end[0])) if np.hypot(end[0], end[1]) > 1e-6 else 0.0
+        if np.hypot(end[0], end[1]) > self.cfg.station_tolerance_m:
+            return float(np.arctan2(end[1], end[0]))
+        return self.start_yaw_rad
 
 
 def _fill_nan_forward(values: FloatArray, first: float) -> FloatArray:

@@ -73,6 +73,24 @@ def test_waypoints_start_at_the_vehicle_and_reference_is_time_consistent():
     assert ref.position_m[0, 0] == pytest.approx(1.0 + 0.5 * 0.25)
 
 
+def test_a_vertical_segment_keeps_the_start_heading_whatever_the_drift_off_the_line():
+    cfg = MissionConfig(kind="waypoints", speed_m_s=0.3, waypoints_m=((0.0, 0.0, 7.5),))
+    start_yaw = 0.7
+    tracker = MissionTracker(cfg, np.array([0.0, 0.0, 5.0]), 0.0, start_yaw_rad=start_yaw)
+    # the vehicle a few centimetres off the vertical line, on every side in turn
+    for k, (dn, de) in enumerate([(0.02, 0.0), (0.0, -0.03), (-0.01, 0.01), (0.0, 0.04)]):
+        ref = tracker.reference(np.array([dn, de, 5.0 + 0.1 * k]), 0.5 * k, 0.5 * k + TIMES)
+        np.testing.assert_allclose(ref.yaw_rad, start_yaw)
+    # a path end well off to the side still sets the heading toward it
+    side = MissionConfig(
+        kind="waypoints", speed_m_s=0.3, waypoints_m=((0.0, 0.0, 7.5), (3, 4, 7.5))
+    )
+    ref = MissionTracker(side, np.array([0.0, 0.0, 5.0]), 0.0, start_yaw_rad=start_yaw).reference(
+        np.array([0.0, 0.0, 5.0]), 0.0, TIMES
+    )
+    assert ref.yaw_rad[0] == pytest.approx(np.arctan2(4.0, 3.0))
+
+
 def test_lead_is_bounded_for_a_lagging_vehicle_and_progress_never_runs_back():
     cfg = MissionConfig(
         kind="waypoints", speed_m_s=0.5, waypoints_m=((20.0, 0.0, 5.0),), max_lead_m=1.0
