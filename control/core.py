@@ -305,8 +305,11 @@ class Controller:
         kind, cmd, reason = plan.kind, plan.command, v.reason
         why = None
         stall = self.stall_monitor.stall
-        if stall is not None and self.cfg.on_stall == "hold" and v.mode in _FLYING:
-            why = f"holding for the pilot: the mission stalled at {stall.at_s:.1f} s"
+        if stall is not None and self.cfg.on_stall == "hold":
+            why = (
+                "holding for the pilot: the mission stalled (less than "
+                f"{100 * self.cfg.stall_min_progress:g} % in {self.cfg.stall_timeout_s:g} s)"
+            )
         elif reference is not None and kind in _BOUNDED:
             out = outward_reason(
                 state.position_m,

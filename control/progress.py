@@ -7,8 +7,9 @@ a test drive them exactly as a live run does:
   mission) within ``timeout_s`` of flying has stalled. Only ticks where the controller flies the
   mission count (engaged, not yielding to a pilot or a fault: link, telemetry or perception
   lost); any other tick restarts the window, since a pause that is not the mission's is not a
-  stall. The stall says when its window began, when it was declared, and why, from what the
-  controller decided over the window (e.g. ``yield 71 % of ticks, back_away 20 %``).
+  stall (nor does a pause clear a stall in force: only progress does). The stall says when
+  its window began, when it was declared, and why, from what the controller decided over the
+  window (e.g. ``yield 71 % of ticks, back_away 20 %``).
 - ``FallbackRate``: the fraction of planning ticks in the last ``window_s`` whose plan was not
   sent (``PlanResult.ok`` False), with the statuses that caused it; a warning is raised while it
   is above ``warn_fraction`` and each episode is kept for the run's report.
@@ -92,7 +93,11 @@ class StallMonitor:
             self._mark = None
             self._kinds.clear()
             return self.stall
-        if self._mark is None or progress >= self._mark[1] + self.min_progress:
+        if self._mark is None:  # flying again after a pause (or at the start): a new window
+            self._mark = (now_s, progress)
+            self._kinds.clear()
+            return self.stall  # a pause is no progress: a stall in force stays
+        if progress >= self._mark[1] + self.min_progress:
             self._mark = (now_s, progress)
             self._kinds.clear()
             self.stall = None  # progressing (again)

@@ -135,14 +135,20 @@ def test_net_keep_out_holds_a_command_outward():
 # ---------------------------------------------------------------------------------- stall
 def test_stall_is_declared_with_when_and_why_and_holds():
     c = _engaged(mission=AHEAD, stall_timeout_s=8.0, on_stall="hold")
-    out = fly(c, 20.0, SCHOOL)
+    out = fly(c, 20.0, SCHOOL, lost=(14.0, 15.5))  # a link loss while holding
     stalled = [d for d, *_ in out if d.stalled is not None]
     assert stalled, [d.reason for d, *_ in out[::20]]
     s = stalled[0].stalled
     print(s)
     assert s.at_s - s.since_s == pytest.approx(8.0, abs=0.11)
     assert s.progress < 0.05 and "yield" in s.reason and "in 8 s" in s.reason
-    after = [(d, drift) for d, _, drift in out if d.now_s > s.at_s + 0.05]
+    after = [
+        (d, drift)
+        for d, _, drift in out
+        if d.now_s > s.at_s + 0.05 and d.send and d.kind != CommandKind.STOP
+    ]  # what it sent: holds, bar the one stop of the telemetry watchdog at the loss
+    assert any(d.mode == RuntimeMode.LINK_LOST for d, *_ in out)
+    assert after[-1][0].now_s > 19.0 and after[-1][0].stalled is s  # the pause did not clear it
     assert after and all(d.kind == CommandKind.HOLD for d, _ in after)
     assert all("holding for the pilot" in d.reason for d, _ in after)
     for d, drift in after:
@@ -183,6 +189,8 @@ def test_stall_monitor_numbers():
     assert stall is not None and stall.since_s == pytest.approx(19.0)
     assert stall.at_s == pytest.approx(29.0) and "yield 75 %, back_away 25 %" in stall.reason
     assert stall.progress == 0.38 and "in 10 s (progress 38.0 %, 2.5 m from" in stall.reason
+    assert m.update(30.0, 0.38, False, CommandKind.NONE) is stall  # a pause does not clear it
+    assert m.update(30.1, 0.38, True, CommandKind.HOLD) is stall
     assert m.update(40.0, 0.4, True, CommandKind.PLAN) is None  # progress again: cleared
 
 
