@@ -61,8 +61,8 @@ class ConfigError(ValueError):
 class UnknownKeyError(ConfigError):
     """A key that is not one of the known ones, with the closest known keys as suggestions.
 
-    The message leads with the suggestions (``difflib`` similarity, then the known keys that
-    contain the given one or that it contains, then a key of that name one level down) and
+    The message leads with the suggestions (a key of that name one level down, else ``difflib``
+    similarity, then the known keys that contain the given one or that it contains) and
     lists the known keys only when nothing is close, at most ``_MAX_LISTED`` of them.
 
     Attributes:
@@ -116,6 +116,9 @@ def suggest_keys(
             one level too high).
         n: most suggestions.
     """
+    down = [f"{sec}.{key}" for sec, keys in (nested or {}).items() if key in set(keys)][:n]
+    if down:  # the exact name one level down beats any near miss at this level
+        return tuple(down)
     lowered = {k.lower(): k for k in known}
     low = key.lower()
     ratio = {c: difflib.SequenceMatcher(None, low, c).ratio() for c in lowered}
@@ -130,8 +133,6 @@ def suggest_keys(
         found = [lowered[c] for c in close if ratio[c] >= ratio[close[0]] - _NEAR_BEST][:n]
     if not found and len(key) >= 3:
         found = [k for k in known if low in k.lower() or (len(k) >= 3 and k.lower() in low)][:n]
-    if not found:
-        found = [f"{sec}.{key}" for sec, keys in (nested or {}).items() if key in set(keys)][:n]
     return tuple(found)
 
 
