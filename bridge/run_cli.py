@@ -43,7 +43,8 @@ from bridge.mavlink.link import LinkError
 from bridge.mavlink.preflight import readiness
 from bridge.recording import McapRecorder
 from bridge.runtime import Runtime, TickReport
-from control import RuntimeConfig, RuntimeMode
+from control import Decision, RuntimeConfig, RuntimeMode
+from control.progress import Stall
 from estimation import EstimationConfig, FishTracker
 from fishaware import rundir
 from fishaware.config import ConfigError, load_yaml, spec, to_mapping
@@ -341,24 +342,21 @@ def _loop(
     start = time.monotonic()
     done_at: list[float] = []
     next_status = [start]
+    said = _Said()
 
     def until(r: TickReport) -> bool:
         ticks.append(r)
+        d = r.decision
+        said.news(d, start, cfg.runtime.on_stall)
         if r.now_s >= next_status[0]:
             next_status[0] += cfg.run.status_period_s
-            lat = (
-                "-"
-                if not math.isfinite(r.decision.perception_latency_s)
-                else f"{r.decision.perception_latency_s:.2f}"
-            )
-            _say(
-                f"t={r.now_s - start:6.1f} s {r.mode.value:<16} progress {100 * r.progress:5.1f} % "
-                f"tracks {r.decision.n_tracks:3d} latency {lat} s  ({r.reason})"
-            )
+            _say(_status_line(d, start))
         if r.mode == RuntimeMode.PILOT_OVERRIDE:
             outcome.append((f"pilot took over ({r.reason})", EXIT_PILOT))
         elif (why := source.failed) is not None:
             outcome.append((f"camera stopped: {why}", EXIT_FAILED))
+        elif d.stalled is not None and cfg.runtime.on_stall == "end":
+            outcome.append((f"mission stalled: {d.stalled.reason}", EXIT_FAILED))
         elif r.progress >= 1.0:
             done_at.append(r.now_s)
             if r.now_s - done_at[0] >= cfg.run.end_on_complete_s:
@@ -374,6 +372,42 @@ def _loop(
     if outcome:
         return outcome[0]
     return f"interrupted ({stopper.signal_name or 'stop'})", EXIT_INTERRUPTED
+
+
+def _status_line(d: Decision, start_s: float) -> str:
+    """The periodic status line: mode, progress, fish, latency, excursion, and what is wrong."""
+    lat = "-" if not math.isfinite(d.perception_latency_s) else f"{d.perception_latency_s:.2f}"
+    off = "-" if not math.isfinite(d.excursion_m) else f"{d.excursion_m:.1f}"
+    line = (
+        f"t={d.now_s - start_s:6.1f} s {d.mode.value:<16} progress {100 * d.progress:5.1f} % "
+        f"tracks {d.n_tracks:3d} latency {lat} s off-ref {off} m  ({d.reason})"
+    )
+    if d.stalled is not None:
+        line += f"  STALLED since t={d.stalled.since_s - start_s:.1f} s"
+    if d.warning:
+        line += f"  WARNING {d.warning}"
+    return line
+
+
+class _Said:
+    """Says each stall and each fallback warning once, when it starts and when it ends."""
+
+    def __init__(self) -> None:
+        self.stall: Stall | None = None
+        self.warning = False
+
+    def news(self, d: Decision, start_s: float, on_stall: str) -> None:
+        t = d.now_s - start_s
+        if d.stalled is not None and d.stalled is not self.stall:
+            then = {"warn": "flying on", "hold": "holding for the pilot", "end": "ending"}
+            _say(f"t={t:6.1f} s STALLED: {d.stalled.reason}; on_stall {on_stall}: {then[on_stall]}")
+        elif d.stalled is None and self.stall is not None:
+            _say(f"t={t:6.1f} s progressing again")
+        self.stall = d.stalled
+        if bool(d.warning) != self.warning:
+            self.warning = bool(d.warning)
+            what = f"WARNING {d.warning}" if d.warning else "fallbacks back under the warning level"
+            _say(f"t={t:6.1f} s {what}")
 
 
 def _make_safe(link: ArduSubLink, leave_armed: bool, cfg: RunConfig) -> str:
@@ -411,12 +445,28 @@ def _summary(
     sent = [t.now_s for t in ticks if t.sent is not None]
     span = ticks[-1].now_s - ticks[0].now_s if len(ticks) > 1 else 0.0
     c, k = rt.counters, rt.controller.counters
+    t0 = ticks[0].now_s if ticks else 0.0  # times below: seconds since the first tick
+    ctl = rt.controller
+    stalls = [
+        {**s.as_dict(), "since_s": s.since_s - t0, "at_s": s.at_s - t0}
+        for s in ctl.stall_monitor.stalls
+    ]
+    warnings = []
+    for e in ctl.fallback_rate.episodes:
+        w = e.as_dict()
+        w["start_s"] = e.start_s - t0
+        w["end_s"] = None if e.end_s is None else e.end_s - t0
+        warnings.append(w)
     return {
         "result": result,
         "end": end,
         "ticks": len(ticks),
         "command_rate_hz": len(sent) / span if span > 0 else None,
         "progress": ticks[-1].progress if ticks else 0.0,
+        "stalled": stalls[0] if stalls else None,
+        "stalls": stalls,
+        "max_excursion_m": ctl.max_excursion_seen_m,
+        "fallback_warnings": warnings,
         "frame_to_tick_latency_s_median": float(np.median(lat)) if len(lat) else None,
         "frame_to_tick_latency_s_p95": float(np.percentile(lat, 95)) if len(lat) else None,
         "counters": {
