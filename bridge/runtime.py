@@ -86,7 +86,7 @@ class LinkCounters:
 
 
 #: The autopilot mode each command path is flown in.
-PATH_MODE = {CommandPath.GUIDED: "GUIDED", CommandPath.MANUAL_CONTROL: "ALT_HOLD"}
+_PATH_MODE = {CommandPath.GUIDED: "GUIDED", CommandPath.MANUAL_CONTROL: "ALT_HOLD"}
 
 
 class Runtime:
@@ -127,13 +127,25 @@ class Runtime:
     # ----------------------------------------------------------------------- engage
     def engage(self, timeout_s: float = 10.0) -> CommandPath:
         """Switch the vehicle to the command path's mode and arm it; the controller now commands."""
-        path = self.link.engage(timeout_s)
-        self.command_path = path
-        mode = PATH_MODE.get(path)
-        if mode is None:
-            raise RuntimeError(f"link {self.link.url}: vehicle mode takes no commands after engage")
-        self.controller.engage(mode)
+        path = self.engage_vehicle(timeout_s)
+        self.take_command(path)
         return path
+
+    def engage_vehicle(self, timeout_s: float = 10.0) -> CommandPath:
+        """The link's half of ``engage``: mode, zero command, arming (seconds of waiting).
+
+        Raises:
+            LinkError: from the link; RuntimeError when the vehicle's mode takes no commands.
+        """
+        path = self.link.engage(timeout_s)
+        if path not in _PATH_MODE:
+            raise RuntimeError(f"link {self.link.url}: vehicle mode takes no commands after engage")
+        return path
+
+    def take_command(self, path: CommandPath) -> None:
+        """The controller's half of ``engage``: it commands from the next tick on ``path``."""
+        self.command_path = path
+        self.controller.engage(_PATH_MODE[path])
 
     def disengage(
         self, now_s: float, disarm: bool = True, timeout_s: float | None = None, force: bool = False

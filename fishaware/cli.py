@@ -8,29 +8,107 @@ dependencies (OpenCV, OSQP, rclpy) out of commands that do not need them.
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Protocol
 
-# name -> (module, one-line help). Add a line here when a package gains a subcommand.
-COMMANDS: dict[str, tuple[str, str]] = {
-    "sim": ("sim_tests.cli_sim", "run a simulated scenario and write metrics, report and plots"),
-    "plan-demo": ("planner.cli_plan", "the MPC flying a mission among synthetic fish"),
-    "perceive": ("perception.cli_perceive", "3D fish positions from a stereo recording"),
+
+class Command(Protocol):
+    """What a subcommand module exposes."""
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """Add the subcommand's options to ``parser``."""
+        ...
+
+    def run(self, args: argparse.Namespace) -> int:
+        """Run it; the process exit code."""
+        ...
+
+
+# One plain, lazy import per subcommand, so import-linter sees every edge the CLI adds and only
+# the command that runs is imported. Add a loader and a COMMANDS line when a package gains one.
+def _sim() -> Command:
+    from sim_tests import cli_sim
+
+    return cli_sim
+
+
+def _plan_demo() -> Command:
+    from planner import cli_plan
+
+    return cli_plan
+
+
+def _perceive() -> Command:
+    from perception import cli_perceive
+
+    return cli_perceive
+
+
+def _evaluate() -> Command:
+    from perception import evaluate_cli
+
+    return evaluate_cli
+
+
+def _calib() -> Command:
+    from perception import cli_calib
+
+    return cli_calib
+
+
+def _ros() -> Command:
+    from bridge.ros import launch
+
+    return launch
+
+
+def _ros_sim() -> Callable[[argparse.Namespace], int]:
+    from sim_tests import ros_sim
+
+    return ros_sim.run
+
+
+def _sim_autopilot() -> Command:
+    from sim_tests.autopilot import cli
+
+    return cli
+
+
+def _preflight() -> Command:
+    from bridge.mavlink import preflight
+
+    return preflight
+
+
+def _run() -> Command:
+    from bridge import run_cli
+
+    return run_cli
+
+
+def _tune() -> Command:
+    from sim_tests import tune
+
+    return tune
+
+
+# name -> (loader, one-line help)
+COMMANDS: dict[str, tuple[Callable[[], Command], str]] = {
+    "sim": (_sim, "run a simulated scenario and write metrics, report and plots"),
+    "plan-demo": (_plan_demo, "the MPC flying a mission among synthetic fish"),
+    "perceive": (_perceive, "3D fish positions from a stereo recording"),
     "evaluate": (
-        "perception.evaluate_cli",
+        _evaluate,
         "run several perception pipelines on recordings: the paper's tables and plots",
     ),
-    "calib": ("perception.cli_calib", "check a stereo calibration: `fishaware calib check FILE`"),
-    "ros": ("bridge.ros.launch", "ROS 2 Jazzy node graph: `fishaware ros launch [--sim]`"),
-    "sim-autopilot": (
-        "sim_tests.autopilot.cli",
-        "serve a simulated ArduSub over MAVLink for any GCS",
-    ),
-    "preflight": ("bridge.mavlink.preflight", "check an ArduSub vehicle is ready to be commanded"),
-    "run": ("bridge.run_cli", "drive a vehicle: camera -> perception -> tracker -> MPC -> MAVLink"),
-    "tune": ("sim_tests.tune", "sweep standoff parameters over scenarios and seeds: Pareto table"),
+    "calib": (_calib, "check a stereo calibration: `fishaware calib check FILE`"),
+    "ros": (_ros, "ROS 2 Jazzy node graph: `fishaware ros launch [--sim]`"),
+    "sim-autopilot": (_sim_autopilot, "serve a simulated ArduSub over MAVLink for any GCS"),
+    "preflight": (_preflight, "check an ArduSub vehicle is ready to be commanded"),
+    "run": (_run, "drive a vehicle: camera -> perception -> tracker -> MPC -> MAVLink"),
+    "tune": (_tune, "sweep standoff parameters over scenarios and seeds: Pareto table"),
 }
 
 
@@ -64,18 +142,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     name = args[0]
-    module = importlib.import_module(COMMANDS[name][0])
+    module = COMMANDS[name][0]()
     parser = argparse.ArgumentParser(prog=f"fishaware {name}", description=COMMANDS[name][1])
     module.add_arguments(parser)
     ns = parser.parse_args(args[1:])
+    run: Callable[[argparse.Namespace], int] = module.run
     if name == "ros" and getattr(ns, "sim", False):
         # `ros launch --sim`: the simulator builds its side of the graph and hands it to the
         # launcher (bridge never imports sim_tests). Its imports start threads (BLAS, rclpy),
         # so the launcher's stop signals are blocked first: every thread inherits the mask.
-        module.block_stop_signals()
-        module = importlib.import_module("sim_tests.ros_sim")
+        from bridge.ros.launch import block_stop_signals
+
+        block_stop_signals()
+        run = _ros_sim()
     try:
-        return int(module.run(ns))
+        return int(run(ns))
     except KeyboardInterrupt:
         print("fishaware: interrupted", file=sys.stderr)
         return 130

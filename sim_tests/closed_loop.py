@@ -91,7 +91,8 @@ class Faults:
     )
 
 
-def _in(window: tuple[float, float] | None, t: float) -> bool:
+def in_window(window: tuple[float, float] | None, t: float) -> bool:
+    """Whether ``t`` is inside a fault's ``(start_s, end_s)`` window (None: never)."""
     return window is not None and window[0] <= t < window[1]
 
 
@@ -130,7 +131,7 @@ class SimObservationSource:
         return out
 
 
-def _garbage(obs: FishObservations, rng: np.random.Generator) -> FishObservations:
+def garbage_observations(obs: FishObservations, rng: np.random.Generator) -> FishObservations:
     """The frame's rows plus a NaN row and two far outliers (what a broken stage might emit)."""
     extra_p = np.array([[np.nan, 0.0, 1.0], [40.0, -30.0, 80.0], [0.0, 0.0, -5.0]])
     extra_c = np.stack([np.eye(3) * 1e-3, np.eye(3) * 1e-3, -np.eye(3)])
@@ -147,7 +148,7 @@ def _garbage(obs: FishObservations, rng: np.random.Generator) -> FishObservation
     )
 
 
-class _FaultyPlanner:
+class FaultyPlanner:
     """The real planner, handed a corrupt forecast inside the planner-failure window."""
 
     def __init__(self, planner: Planner, window: tuple[float, float] | None, aware: bool):
@@ -162,7 +163,7 @@ class _FaultyPlanner:
     def _fish(self, fish: FishForecast, now_s: float) -> FishForecast:
         if not self._aware:
             fish = FishForecast.empty(fish.stamp_s, fish.times_s)
-        if _in(self._window, now_s):
+        if in_window(self._window, now_s):
             bad = fish.position_m.copy()
             if bad.size == 0:
                 bad = np.full((1, len(fish.times_s), 3), np.nan)
@@ -176,9 +177,11 @@ class _FaultyPlanner:
         return fish
 
     def speed_scale(self, state: VehicleState, fish: FishForecast, now_s: float) -> float:
+        """The planner's ``speed_scale`` on the (possibly corrupted) forecast."""
         return float(self._p.speed_scale(state, self._fish(fish, now_s), now_s))
 
     def solve(self, state: VehicleState, fish: FishForecast, reference: Any, now_s: float) -> Any:
+        """The planner's ``solve`` on the (possibly corrupted) forecast."""
         return self._p.solve(state, self._fish(fish, now_s), reference, now_s)
 
 
@@ -264,7 +267,7 @@ class SimWorld:
         self.ap.connection = None if rebooting else self._end
         if rebooting:
             self._end.inbox.clear()
-        self._end.muted = _in(f.telemetry_loss_s, t)
+        self._end.muted = in_window(f.telemetry_loss_s, t)
         self.ap.step(t, dt)
         if self.steps % self._env_every == 0:  # fish, current and metrics at the scenario's dt
             env_dt = self._env_every * dt
@@ -308,13 +311,13 @@ class SimWorld:
             self.ap.events.append((t, "pilot switched to MANUAL"))
 
     def _camera(self, t: float) -> None:
-        if _in(self.cfg.faults.camera_blackout_s, t):
+        if in_window(self.cfg.faults.camera_blackout_s, t):
             return
         obs = self.perceive(t)
         if obs is None:
             return
-        if _in(self.cfg.faults.garbage_observations_s, t):
-            obs = _garbage(obs, self._rng)
+        if in_window(self.cfg.faults.garbage_observations_s, t):
+            obs = garbage_observations(obs, self._rng)
         s = self.world.school
         self.truth.append((t, s.fish_id.copy(), s.centre_m.copy()))
         self.frames += 1
@@ -337,7 +340,7 @@ def _fins_in_view(world: World) -> tuple[np.ndarray, np.ndarray]:
     return s.fish_id[ok], fin[ok]
 
 
-def _planner_config(cfg: ScenarioConfig, base: PlannerConfig) -> PlannerConfig:
+def scenario_planner_config(cfg: ScenarioConfig, base: PlannerConfig) -> PlannerConfig:
     """The planner's pen and depth limits from the scenario (one source of truth).
 
     The wall-clock solve budget is off in simulation: the work budget
@@ -389,7 +392,9 @@ def run_closed_loop(
     calib = StereoCalibration.from_rig(rig)
     pcfg = PerceptionConfig()
     bytetrack = ByteTracker(pcfg.tracker)
-    planner = Planner(_planner_config(cfg, planner_cfg or PlannerConfig()), cfg.vehicle.body)
+    planner = Planner(
+        scenario_planner_config(cfg, planner_cfg or PlannerConfig()), cfg.vehicle.body
+    )
     tracker = FishTracker(tracker_cfg or TrackerConfig(), T_body_cam=rig.T_body_cam())
     recorder = MetricsRecorder(cfg)
     source = SimObservationSource()
@@ -440,7 +445,7 @@ def run_closed_loop(
             link,
             source,
             tracker,
-            _FaultyPlanner(planner, loop.faults.planner_failure_s, loop.fish_aware),  # type: ignore[arg-type]
+            FaultyPlanner(planner, loop.faults.planner_failure_s, loop.fish_aware),  # type: ignore[arg-type]
             cfg.mission,
             rig,
             rec,

@@ -74,7 +74,13 @@ from sim_tests.autopilot.endpoint import SimAutopilot
 from sim_tests.autopilot.modes import SubMode
 from sim_tests.autopilot.received import ReceivedCommand
 from sim_tests.autopilot.server import bound_port, open_endpoint
-from sim_tests.closed_loop import Faults, _FaultyPlanner, _garbage, _planner_config
+from sim_tests.closed_loop import (
+    Faults,
+    FaultyPlanner,
+    garbage_observations,
+    in_window,
+    scenario_planner_config,
+)
 from sim_tests.metrics import MetricsRecorder
 from sim_tests.scenario import ScenarioConfig, load_scenario
 from sim_tests.world import World
@@ -84,10 +90,6 @@ def _drop(buf: bytes) -> None:
     """A transmitter that sends nothing (the downlink of a telemetry-loss fault)."""
 
 
-def _in(window: tuple[float, float] | None, t: float) -> bool:
-    return window is not None and window[0] <= t < window[1]
-
-
 def load(name_or_path: str) -> ScenarioConfig:
     """The scenario (a shipped name or a YAML file); raises ``ConfigError`` naming the file."""
     return load_scenario(name_or_path)
@@ -95,7 +97,7 @@ def load(name_or_path: str) -> ScenarioConfig:
 
 def planner_config(cfg: ScenarioConfig, base: PlannerConfig) -> PlannerConfig:
     """The planner's pen and depth limits from the scenario (the closed loop's own rule)."""
-    return _planner_config(cfg, base)
+    return scenario_planner_config(cfg, base)
 
 
 class SimWorld:
@@ -284,7 +286,7 @@ class SimWorld:
         """Apply the fault schedule at sim time ``t`` (with ``lock`` held, before the step)."""
         f = self.faults
         # telemetry loss: the downlink only (commands still reach the autopilot)
-        self.conn.write = _drop if _in(f.telemetry_loss_s, t) else self._downlink
+        self.conn.write = _drop if in_window(f.telemetry_loss_s, t) else self._downlink
         switch_s = f.pilot_mode_switch_at_s
         if switch_s is not None and t >= switch_s and not self._pilot_switched:
             self._pilot_switched = True
@@ -295,11 +297,11 @@ class SimWorld:
 
     def _camera(self, t: float) -> FishObservations | None:
         """One camera frame at sim time ``t`` (None in a blackout), garbage added if asked."""
-        if _in(self.faults.camera_blackout_s, t):
+        if in_window(self.faults.camera_blackout_s, t):
             return None
         obs = self._perceive(t)
-        if _in(self.faults.garbage_observations_s, t):
-            obs = _garbage(obs, self._rng)
+        if in_window(self.faults.garbage_observations_s, t):
+            obs = garbage_observations(obs, self._rng)
         return obs
 
     def _perceive(self, t: float) -> FishObservations:
@@ -511,7 +513,7 @@ def _watch(sim: SimWorld, node: ControllerNode, faults: Faults) -> None:
     """Let the world read the controller's progress and trace; inject the planner fault."""
     c = node.runtime.controller
     if faults.planner_failure_s is not None:
-        c.planner = _FaultyPlanner(c.planner, faults.planner_failure_s, True)  # type: ignore[assignment]
+        c.planner = FaultyPlanner(c.planner, faults.planner_failure_s, True)  # type: ignore[assignment]
 
     def progress() -> float:
         r = node.last_report

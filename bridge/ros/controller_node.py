@@ -46,7 +46,7 @@ from bridge.mavlink.link import LinkError, VehicleLink
 from bridge.ros import common, convert
 from bridge.ros.messages import fill_message
 from bridge.ros.params import ConfigParameters
-from bridge.runtime import PATH_MODE, Runtime, TickReport
+from bridge.runtime import Runtime, TickReport
 from bridge.settings import Settings
 from control import RuntimeConfig, RuntimeMode
 from estimation import FishTracker
@@ -281,17 +281,13 @@ class ControllerNode(Node):
         """
         if self.engaged:
             return False, f"already engaged ({self.runtime.controller.mode.value})"
-        link = self.runtime.link
         try:
-            path = link.engage(self.run_cfg.engage_timeout_s)
-        except LinkError as exc:
+            path = self.runtime.engage_vehicle(self.run_cfg.engage_timeout_s)
+        except (LinkError, RuntimeError) as exc:
             return False, f"engage failed: {exc}"
-        mode = PATH_MODE.get(path)
-        if mode is None:
-            return False, f"engage failed: link {link.url}: the vehicle's mode takes no commands"
         with self._lock:
-            self.runtime.command_path = path
-            self.runtime.controller.engage(mode)
+            self.runtime.take_command(path)
+        mode = self.runtime.link.engaged_mode
         return True, f"engaged: {mode}, armed; command path {path.value}"
 
     def disengage(self, reason: str = "disengaged on request") -> tuple[bool, str]:
