@@ -31,9 +31,9 @@ class RuntimeConfig:
         5.0,
         0.0,
         1000.0,
-        "farthest the vehicle may go from its mission reference (yielding, backing away or "
-        "planning around fish): past it, a command farther out becomes a hold over ground, m "
-        "(0: no bound; the net keep-out of the planner's pen always applies)",
+        "farthest a plan, a yield or a back-away may take the vehicle from where its mission has "
+        "it (the path at its progress, or the station): past it, a command farther out becomes "
+        "a hold over ground, m (0: no bound; the net keep-out of the planner's pen always applies)",
     )
     stall_timeout_s: float = spec(
         60.0,

@@ -91,8 +91,8 @@ class Decision:
         perception_latency_s: ``now_s`` minus the newest frame's stamp (NaN: no frame).
         progress: mission progress, 0..1.
         complete: the mission is complete.
-        excursion_m: distance from the vehicle to the mission reference's first point, m (NaN:
-            not flying a mission this tick).
+        excursion_m: distance from the vehicle to where the mission has it now (the path point
+            at its progress, or the station), m (NaN: not flying a mission this tick).
         stalled: the mission's stall, while one is in force (``runtime.stall_timeout_s``).
         fallback_fraction: planning ticks that fell back in the last
             ``runtime.fallback_window_s``, 0..1 (NaN: no planning yet).
@@ -136,7 +136,7 @@ class ControlCounters:
 
 #: Modes in which the controller flies the mission (the stall and fallback clocks run).
 _FLYING = (RuntimeMode.ACTIVE, RuntimeMode.PLANNER_FALLBACK)
-#: Command kinds that may move the vehicle away from its reference (bounded by max_excursion_m).
+#: Command kinds that may move the vehicle off its mission (bounded by max_excursion_m).
 _BOUNDED = (CommandKind.PLAN, CommandKind.YIELD, CommandKind.BACK_AWAY)
 
 
@@ -251,10 +251,14 @@ class Controller:
             now_s, raw, self.last_observation_s, plan is None or plan.ok, complete
         )
         excursion = float("nan")
-        if state is not None and reference is not None:
-            excursion = excursion_m(state.position_m, reference.position_m[0])
+        anchor = None
+        if state is not None and reference is not None and self.mission is not None:
+            # where the mission has the vehicle now: the path at its progress (not the
+            # reference, which may lead it by max_lead_m), or the station
+            anchor = self.mission.point_at(np.array([self.mission.progress_s_m]))[0][0]
+            excursion = excursion_m(state.position_m, anchor)
             self.max_excursion_seen_m = max(self.max_excursion_seen_m, excursion)
-        kind, cmd, reason = self._command(verdict, plan, now_s, state, reference)
+        kind, cmd, reason = self._command(verdict, plan, now_s, state, anchor)
         self._proposed = cmd if kind != CommandKind.STOP else None
         self.counters.kinds[kind.value] = self.counters.kinds.get(kind.value, 0) + 1
         # flying the mission: engaged, planning, not complete, not paused for a pilot or fault
@@ -290,13 +294,14 @@ class Controller:
         plan: PlanResult | None,
         now_s: float,
         state: VehicleState | None,
-        reference: MissionReference | None,
+        anchor_m: FloatArray | None,
     ) -> tuple[CommandKind, VelocityCommand | None, str]:
         """The kind, setpoint and reason of this tick from the supervisor's verdict and the plan.
 
         Before the setpoint is shaped: a stall with ``on_stall: hold`` holds, and a command that
         would take the vehicle past ``max_excursion_m`` from the reference or past the net
-        keep-out holds instead (``control.excursion``); both holds cancel the drift.
+        keep-out holds instead (``control.excursion``; ``anchor_m``: the path point at the
+        vehicle's progress, or the station); both holds cancel the drift.
         """
         if v.send_stop_once:
             return CommandKind.STOP, VelocityCommand.stop(now_s, "stop"), v.reason
@@ -310,11 +315,11 @@ class Controller:
                 "holding for the pilot: the mission stalled (less than "
                 f"{100 * self.cfg.stall_min_progress:g} % in {self.cfg.stall_timeout_s:g} s)"
             )
-        elif reference is not None and kind in _BOUNDED:
+        elif anchor_m is not None and kind in _BOUNDED:
             out = outward_reason(
                 state.position_m,
                 cmd.velocity_m_s,
-                reference.position_m[0],
+                anchor_m,
                 self.cfg.max_excursion_m,
                 self.planner.cfg,
                 self.planner.r_vehicle_m,

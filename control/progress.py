@@ -31,7 +31,7 @@ class Stall:
         since_s: start of the window in which it did not advance, s (loop clock).
         at_s: when the stall was declared, s.
         progress: mission progress then, 0..1.
-        excursion_m: distance from the mission reference then, m (NaN: unknown).
+        excursion_m: distance from where the mission has the vehicle then, m (NaN: unknown).
         reason: one sentence: how long, and what the controller did over the window.
     """
 
@@ -85,7 +85,7 @@ class StallMonitor:
             flying: the controller flew the mission this tick (engaged, not complete, not
                 yielding to a pilot or a fault).
             kind: what the tick decided (kept to say why a stall happened).
-            excursion_m: distance from the mission reference, m.
+            excursion_m: distance from where the mission has the vehicle, m.
         """
         if self.timeout_s <= 0:
             return None
@@ -114,7 +114,7 @@ class StallMonitor:
                 excursion_m,
                 f"mission advanced less than {100 * self.min_progress:g} % in "
                 f"{now_s - since_s:.0f} s (progress {100 * progress:.1f} %, "
-                f"{excursion_m:.1f} m from its reference); ticks: {what}",
+                f"{excursion_m:.1f} m off its mission); ticks: {what}",
             )
             self.stalls.append(self.stall)
         return self.stall

@@ -291,7 +291,7 @@ runtime:
   dead_reckoning_gain: 0.85  # no DVL: fraction of the commanded horizontal velocity assumed achieved
   record_fish_every_s: 0.2  # period of fish/markers in the MCAP, s
   max_frame_wait_s: 0.5  # longest a frame waits for telemetry that brackets its stamp, s
-  max_excursion_m: 5.0  # farthest from the mission reference a plan, yield or back-away may take the vehicle: past it a command farther out holds over ground, m (0: no bound; the net keep-out always applies)
+  max_excursion_m: 5.0  # farthest from where the mission has the vehicle (the path at its progress, or the station) a plan, yield or back-away may take it: past it a command farther out holds over ground, m (0: no bound; the net keep-out always applies)
   stall_timeout_s: 60.0  # flying this long while advancing less than stall_min_progress: stalled, s (0: never); pilot/fault pauses restart it
   stall_min_progress: 0.01  # the least advance that counts as progress, fraction of the mission
   on_stall: hold  # warn (say so, keep flying) | hold (hold over ground, armed, for the pilot) | end (fishaware run ends, exit 1)

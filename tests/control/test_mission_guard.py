@@ -188,7 +188,10 @@ def test_stall_monitor_numbers():
         stall = m.update(t, 0.38, True, kinds[k % 4], 2.5) or stall
     assert stall is not None and stall.since_s == pytest.approx(19.0)
     assert stall.at_s == pytest.approx(29.0) and "yield 75 %, back_away 25 %" in stall.reason
-    assert stall.progress == 0.38 and "in 10 s (progress 38.0 %, 2.5 m from" in stall.reason
+    assert (
+        stall.progress == 0.38
+        and "in 10 s (progress 38.0 %, 2.5 m off its mission)" in stall.reason
+    )
     assert m.update(30.0, 0.38, False, CommandKind.NONE) is stall  # a pause does not clear it
     assert m.update(30.1, 0.38, True, CommandKind.HOLD) is stall
     assert m.update(40.0, 0.4, True, CommandKind.PLAN) is None  # progress again: cleared
