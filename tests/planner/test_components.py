@@ -29,7 +29,7 @@ def test_default_yaml_section_loads_and_bad_values_name_the_key(tmp_path):
         from_mapping(PlannerConfig, {"hard_min_body_lengths": 5.0}, "p.yaml", "planner")
     bad = tmp_path / "p.yaml"
     bad.write_text("planner:\n  horizon: 10\n")
-    with pytest.raises(ConfigError, match=r"p.yaml: planner.horizon: expected one of the known"):
+    with pytest.raises(ConfigError, match=r"p.yaml: planner.horizon: unknown key; did you mean"):
         load(PlannerConfig, bad, "planner")
 
 

@@ -18,6 +18,7 @@ from planner.reference_nlp import reference_nlp
 # sides of the comparison.
 CFG = PlannerConfig(
     time_budget_s=0.0,
+    max_admm_iterations_per_tick=0,  # SCP run to convergence (30 QPs): no budget of either kind
     hard_horizon_s=60.0,
     standoff_no_worse_than_hold=False,
     approach_range_body_lengths=0.0,
