@@ -90,6 +90,11 @@ def _drop(buf: bytes) -> None:
     """A transmitter that sends nothing (the downlink of a telemetry-loss fault)."""
 
 
+def _bl(value: float | None) -> str:
+    """A clearance for a status line: two decimals in body lengths, or n/a (no fish)."""
+    return "n/a" if value is None else f"{value:.2f} BL"
+
+
 def load(name_or_path: str) -> ScenarioConfig:
     """The scenario (a shipped name or a YAML file); raises ``ConfigError`` naming the file."""
     return load_scenario(name_or_path)
@@ -352,7 +357,7 @@ class SimWorld:
                 print(
                     f"fishaware ros: metrics in {self.metrics_out}: progress "
                     f"{m['task_progress']:.3f}, min clearance "
-                    f"{m['min_clearance_body_lengths']} BL, commands {m['ros']['commands']} at "
+                    f"{_bl(m['min_clearance_body_lengths'])}, commands {m['ros']['commands']} at "
                     f"{m['ros']['command_rate_hz']:.2f} Hz (sim), {m['ros']['sim_s']:.1f} s sim "
                     f"in {m['ros']['wall_s']:.1f} s wall, lockstep overruns "
                     f"{m['ros']['lockstep_overruns']}",

@@ -31,6 +31,7 @@ import argparse
 import signal
 import sys
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from fishaware.config import ConfigError
@@ -129,7 +130,13 @@ def block_stop_signals() -> set[int | signal.Signals]:
     return signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
 
 
-def wait_for_stop(duration_s: float | None, alive: Any, poll_s: float = 0.2) -> str:
+def wait_for_stop(
+    duration_s: float | None,
+    alive: Any,
+    poll_s: float = 0.2,
+    status: Callable[[], str | None] | None = None,
+    status_period_s: float = 2.0,
+) -> str:
     """Wait for SIGINT/SIGTERM, the end of ``duration_s`` or ``alive()`` turning false.
 
     The signals must be blocked in every thread (``pthread_sigmask`` before any thread starts);
@@ -138,11 +145,20 @@ def wait_for_stop(duration_s: float | None, alive: Any, poll_s: float = 0.2) -> 
     its own SIGINT handler for the duration of each solve, and a Ctrl-C landing in a solve
     would only interrupt that solve ("Solver interrupted").
 
+    ``status``, when given, is asked for a line every ``status_period_s`` (wall) and printed
+    (long runs show progress).
+
     Returns:
         What ended the wait: the signal's name, ``"duration"`` or ``"executor died"``.
     """
     deadline = None if duration_s is None else time.monotonic() + duration_s
+    next_status = time.monotonic() + status_period_s
     while True:
+        if status is not None and time.monotonic() >= next_status:
+            next_status += status_period_s
+            line = status()
+            if line is not None:
+                print(f"fishaware ros: {line}", flush=True)
         timeout_s = poll_s
         if deadline is not None:
             timeout_s = min(poll_s, deadline - time.monotonic())
@@ -153,6 +169,23 @@ def wait_for_stop(duration_s: float | None, alive: Any, poll_s: float = 0.2) -> 
             return signal.Signals(info.si_signo).name
         if not alive():
             return "executor died"
+
+
+def _status_line(graph: Graph) -> Callable[[], str | None]:
+    """The controller's last tick as one line (None: no controller, or no tick yet)."""
+
+    def line() -> str | None:
+        node = graph.controller
+        r = None if node is None else node.last_report
+        if r is None:
+            return None
+        d = r.decision
+        return (
+            f"t={r.now_s:8.1f} s {d.mode.value:<16} {d.kind.value:<9} progress "
+            f"{100 * d.progress:5.1f} % tracks {d.n_tracks:3d} ({d.reason})"
+        )
+
+    return line
 
 
 def run(args: argparse.Namespace, plant: Plant | None = None) -> int:
@@ -194,7 +227,7 @@ def run(args: argparse.Namespace, plant: Plant | None = None) -> int:
                     "(std_srvs/srv/Trigger) to arm and take the vehicle",
                     flush=True,
                 )
-        why = wait_for_stop(args.duration, graph.alive)
+        why = wait_for_stop(args.duration, graph.alive, status=_status_line(graph))
         print(f"fishaware ros: stopping ({why})", flush=True)
         if why == "executor died":
             code = 1

@@ -66,6 +66,17 @@ def test_wait_for_stop_takes_a_blocked_signal_and_notices_a_dead_executor():
     assert took_signal < 0.1 and 0.29 < took_duration < 1.0
 
 
+def test_wait_for_stop_prints_the_status_line_while_it_waits(capsys):
+    from bridge.ros.launch import wait_for_stop
+
+    lines = iter(["first", None, "third"])  # None: nothing to say yet (no tick)
+    assert wait_for_stop(2.0, lambda: True, 0.02, lambda: next(lines, "later"), 0.1) == "duration"
+    out = capsys.readouterr().out.splitlines()
+    assert out[:2] == ["fishaware ros: first", "fishaware ros: third"]
+    # one line per period at most (19 in 2 s), each asked for once
+    assert 3 <= len(out) <= 19 and all(ln == "fishaware ros: later" for ln in out[2:])
+
+
 def _churn_timers(executor_cls, cycles=5, spin_s=0.5):
     """Start, spin and shut down a graph ``cycles`` times while another thread cancels and
     resets its 1 ms timers; the errors the executor's tasks raised, over all cycles."""
