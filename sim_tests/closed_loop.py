@@ -296,11 +296,7 @@ class SimWorld:
             and t >= f.autopilot_reboot_at_s
         ):
             self._reboot_done = True
-            ap = self.ap
-            ap.armed = False
-            ap.mode = SubMode.MANUAL
-            ap.guided = None
-            ap.events.append((t, "reboot"))
+            self.ap.reboot(t)
         if (
             f.pilot_mode_switch_at_s is not None
             and not self._pilot_done

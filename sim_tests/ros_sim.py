@@ -186,6 +186,7 @@ class SimWorld:
         self.faults = faults or Faults()
         self._rng = np.random.default_rng(self.seed + 7919)
         self._pilot_switched = False
+        self._rebooted = False
         self._downlink = self.conn.write
         self.received = _received_log(self.autopilot)
         self.ticks: list[dict[str, Any]] = []
@@ -290,12 +291,23 @@ class SimWorld:
     def _faults(self, t: float) -> None:
         """Apply the fault schedule at sim time ``t`` (with ``lock`` held, before the step)."""
         f = self.faults
-        # telemetry loss: the downlink only (commands still reach the autopilot)
-        self.conn.write = _drop if in_window(f.telemetry_loss_s, t) else self._downlink
+        ap = self.autopilot
+        reboot_s = f.autopilot_reboot_at_s
+        rebooting = reboot_s is not None and reboot_s <= t < reboot_s + f.reboot_duration_s
+        if rebooting and not self._rebooted:
+            self._rebooted = True
+            ap.reboot(t)
+        # reboot: deaf (what arrives meanwhile is lost, not read later) and mute; telemetry
+        # loss: the downlink only (commands still reach the autopilot)
+        ap.connection = None if rebooting else self.conn
+        if rebooting:
+            while self.conn.recv_msg() is not None:
+                pass
+        mute = rebooting or in_window(f.telemetry_loss_s, t)
+        self.conn.write = _drop if mute else self._downlink
         switch_s = f.pilot_mode_switch_at_s
         if switch_s is not None and t >= switch_s and not self._pilot_switched:
             self._pilot_switched = True
-            ap = self.autopilot
             ap.mode = SubMode.MANUAL
             ap.guided = None
             ap.events.append((t, "pilot switched to MANUAL"))

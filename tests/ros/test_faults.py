@@ -11,6 +11,8 @@ time, lockstep) goes through the closed loop's faults one after another (sim sec
 - 15.5 s, a pilot switches the autopilot to MANUAL: ``pilot_override``, then no sticks or
   setpoints at all.
 
+A second, short run reboots the autopilot at 6 s: ``link_lost``, then ``pilot_override`` (it
+comes back disarmed in MANUAL), and nothing but stream-rate requests reaches it afterwards.
 These are the reactions ``sim_tests/test_sil_faults.py`` asserts on the runtime path.
 The test client then calls ``/controller/engage`` (the vehicle is taken back, GUIDED and armed)
 and ``/controller/disengage``: exactly one zero setpoint, a disarm, then nothing. What reached
@@ -30,6 +32,7 @@ pytestmark = pytest.mark.ros
 
 MOTION = {"MANUAL_CONTROL", "SET_POSITION_TARGET_LOCAL_NED"}
 ARM_DISARM = 400  # MAV_CMD_COMPONENT_ARM_DISARM
+SET_MESSAGE_INTERVAL = 511  # MAV_CMD_SET_MESSAGE_INTERVAL: telemetry rates, moves nothing
 FAULTS = {
     "camera_blackout_s": [3.0, 5.5],
     "planner_failure_s": [6.5, 7.5],
@@ -102,6 +105,70 @@ def run(tmp_path_factory):
     m = json.loads(metrics_path.read_text())
     print({k: getattr(a, "message", a) for k, a in answers.items()})
     return m, answers
+
+
+@pytest.fixture(scope="module")
+def reboot_run(tmp_path_factory):
+    """A second, short run: the autopilot reboots at 6 s (silent for 2 s, back disarmed in
+    MANUAL, its streams at their defaults)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+
+    from bridge.ros import common, convert
+
+    tmp = tmp_path_factory.mktemp("ros_reboot")
+    (tmp / "faults.yaml").write_text(yaml.safe_dump({"autopilot_reboot_at_s": 6.0}))
+    metrics_path = tmp / "metrics.json"
+    proc = start_launch(
+        "--sim", "--scenario", "transit", "--seed", "0", "--rate", "3",
+        "--faults", str(tmp / "faults.yaml"), "--metrics-out", str(metrics_path),
+        "--duration", "120",
+    )  # fmt: skip
+    rclpy.init()
+    node = Node("reboot_client")
+    status = []
+    node.create_subscription(
+        DiagnosticArray,
+        common.STATUS,
+        lambda msg: status.extend(
+            (convert.stamp_to_s(msg.header.stamp), st.message) for st in msg.status
+        ),
+        50,
+    )
+    try:
+        done = lambda: proc.poll() is not None or any(t >= 11.0 for t, _ in status)  # noqa: E731
+        assert wait_for(node, done, 120.0), status[-3:]
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        code, _took_s, out = stop_launch(proc, timeout_s=20.0)
+    assert code == 0, out[-3000:]
+    return json.loads(metrics_path.read_text())
+
+
+def test_autopilot_reboot_is_a_pilot_override_never_rearmed(reboot_run):
+    m = reboot_run
+    ev = _events(m)
+    lost = [t for t, md in ev if md == "link_lost" and t >= 6.0]
+    override = [t for t, md in ev if md == "pilot_override" and t >= 6.0]
+    # what reached it after the reboot, but the link's stream-rate requests (telemetry only)
+    after = [
+        r
+        for r in _received(m, MOTION | {"COMMAND_LONG", "SET_MODE"}, 6.0)
+        if r.get("command") != SET_MESSAGE_INTERVAL
+    ]
+    streams = len(_received(m, {"COMMAND_LONG"}, 6.0)) - len(after)
+    print(
+        f"reboot at 6 s: link_lost {lost[:1]}, pilot_override {override[:1]}; reached the "
+        f"rebooted autopilot: {streams} stream-rate requests, other {[r['kind'] for r in after]}"
+    )
+    assert lost and 6.0 < lost[0] <= 7.2  # nothing heard for the link timeout
+    assert override and override[0] > lost[0]  # back disarmed in MANUAL: not ours any more
+    # the rebooted vehicle gets nothing from us: no sticks, setpoints, arming or mode change
+    assert after == []
+    assert not m["ros"]["end_armed"]
+    assert {k["kind"] for k in m["ros"]["ticks"] if k["t_s"] > override[0]} == {"none"}
 
 
 def _events(m):
