@@ -142,5 +142,35 @@ def test_timers_cancelled_while_the_executor_spins_raise_nothing():
     ours = _churn_timers(GraphExecutor)
     print(f"timer-cancel races over 5 start/stop cycles: stock executor {len(stock)} errors "
           f"({sorted({str(e)[:40] for e in stock})}), GraphExecutor {len(ours)}")  # fmt: skip
-    assert stock and all("timer is canceled" in str(e) for e in stock)
+    # the race itself is timing: the stock executor shows it on a busy machine (7-8 errors at
+    # load 4-5), not always on an idle one; what it raises, when it does, is this error
+    assert all("timer is canceled" in str(e) for e in stock)
     assert ours == []
+
+
+def test_a_timer_cancelled_after_the_wait_is_skipped_not_raised():
+    """The race of the test above, made deterministic: the timer is cancelled between the
+    wait set finding it ready and the executor calling it (``_take_timer``)."""
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.node import Node
+
+    from bridge.ros.executor import GraphExecutor, RCLError
+
+    rclpy.init()
+    try:
+        node = Node("cancel_after_wait")
+        fired = []
+        timer = node.create_timer(0.001, lambda: fired.append(1))
+        time.sleep(0.01)  # ready
+        timer.cancel()  # ... and cancelled before the call
+        with pytest.raises(RCLError, match="timer is canceled"):
+            MultiThreadedExecutor()._take_timer(timer)
+        assert GraphExecutor()._take_timer(timer) is None
+        timer.reset()
+        time.sleep(0.01)
+        assert GraphExecutor()._take_timer(timer) is not None  # a live timer is still called
+        assert fired == []  # (taking it does not run the callback; the executor does)
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
