@@ -102,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
         link.close()
 
 
+#: The newest heartbeat (1 Hz) may be at most this old at the end of the preflight, s.
+HEARTBEAT_MAX_AGE_S = 2.0
+
+
 def readiness(link: ArduSubLink, cfg: MavlinkConfig, window_s: float) -> tuple[bool, list[str]]:
     """The preflight checks on a connected link: (ready, report lines with [ok]/[FAIL] marks).
 
@@ -146,7 +150,14 @@ def readiness(link: ArduSubLink, cfg: MavlinkConfig, window_s: float) -> tuple[b
         for k in ("HEARTBEAT", *TELEMETRY_IDS)
     }
     lines.append("  telemetry rates: " + ", ".join(f"{k} {v:.1f} Hz" for k, v in rates.items()))
-    ok &= _check(rates["HEARTBEAT"] >= 0.5, "heartbeat received (>= 0.5 Hz)", lines)
+    # ArduSub's heartbeat is 1 Hz: a rate over a window shorter than 2 s may count none, so the
+    # check is its age (a window of 0.6 s saw 0.0 Hz from a healthy vehicle about once in three)
+    hb_age_s = link.now() - tel.heartbeat_s
+    ok &= _check(
+        hb_age_s <= HEARTBEAT_MAX_AGE_S,
+        f"heartbeat fresh (last {hb_age_s:.1f} s ago, <= {HEARTBEAT_MAX_AGE_S:g} s)",
+        lines,
+    )
     ok &= _check(
         rates["ATTITUDE"] >= 2.0 and rates["GLOBAL_POSITION_INT"] >= 2.0,
         "attitude and depth streamed (>= 2 Hz each)",
