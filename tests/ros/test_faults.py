@@ -52,25 +52,25 @@ def _trigger(node, name, timeout_s=30.0):
     return future.result()
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    """The faulted run: its metrics and the client's service answers (sim time stamps)."""
+def _start_faulted(tmp, faults, duration_s, client):
+    """Launch ``ros launch --sim`` (transit, seed 0, rate 3) with ``faults``; a client node that
+    collects ``(sim stamp, mode)`` from the status topic. Returns (proc, metrics path, node,
+    status list); rclpy is initialised here, the caller shuts it down."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
 
     from bridge.ros import common, convert
 
-    tmp = tmp_path_factory.mktemp("ros_faults")
-    (tmp / "faults.yaml").write_text(yaml.safe_dump(FAULTS))
+    (tmp / "faults.yaml").write_text(yaml.safe_dump(faults))
     metrics_path = tmp / "metrics.json"
     proc = start_launch(
         "--sim", "--scenario", "transit", "--seed", "0", "--rate", "3",
         "--faults", str(tmp / "faults.yaml"), "--metrics-out", str(metrics_path),
-        "--duration", "150",
+        "--duration", str(duration_s),
     )  # fmt: skip
     rclpy.init()
-    node = Node("fault_client")
+    node = Node(client)
     status = []  # (sim stamp, mode)
 
     def _on_status(msg):
@@ -78,6 +78,17 @@ def run(tmp_path_factory):
             status.append((convert.stamp_to_s(msg.header.stamp), st.message))
 
     node.create_subscription(DiagnosticArray, common.STATUS, _on_status, 50)
+    return proc, metrics_path, node, status
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """The faulted run: its metrics and the client's service answers (sim time stamps)."""
+    import rclpy
+
+    proc, metrics_path, node, status = _start_faulted(
+        tmp_path_factory.mktemp("ros_faults"), FAULTS, 150, "fault_client"
+    )
     answers = {}
     try:
 
@@ -112,29 +123,9 @@ def reboot_run(tmp_path_factory):
     """A second, short run: the autopilot reboots at 6 s (silent for 2 s, back disarmed in
     MANUAL, its streams at their defaults)."""
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.node import Node
 
-    from bridge.ros import common, convert
-
-    tmp = tmp_path_factory.mktemp("ros_reboot")
-    (tmp / "faults.yaml").write_text(yaml.safe_dump({"autopilot_reboot_at_s": 6.0}))
-    metrics_path = tmp / "metrics.json"
-    proc = start_launch(
-        "--sim", "--scenario", "transit", "--seed", "0", "--rate", "3",
-        "--faults", str(tmp / "faults.yaml"), "--metrics-out", str(metrics_path),
-        "--duration", "120",
-    )  # fmt: skip
-    rclpy.init()
-    node = Node("reboot_client")
-    status = []
-    node.create_subscription(
-        DiagnosticArray,
-        common.STATUS,
-        lambda msg: status.extend(
-            (convert.stamp_to_s(msg.header.stamp), st.message) for st in msg.status
-        ),
-        50,
+    proc, metrics_path, node, status = _start_faulted(
+        tmp_path_factory.mktemp("ros_reboot"), {"autopilot_reboot_at_s": 6.0}, 120, "reboot_client"
     )
     try:
         done = lambda: proc.poll() is not None or any(t >= 11.0 for t, _ in status)  # noqa: E731
